@@ -14,6 +14,13 @@ to ``fit`` - the training split only; the test split never reaches ``fit``.
   (:func:`joint_label`); the classes are whatever occurs in the training data, 27 for the paper's
   grid because face-to-face's +90 view folds onto -90.
 
+Prediction: ``predict`` does not go through scikit-learn's ``Pipeline.predict`` (input
+validation and libsvm's call overhead cost about half a millisecond for one group, over the
+Perceiver's budget) but through :class:`CompiledRBF`: the fitted scaler, the RBF kernel against
+the support vectors and libsvm's one-vs-one vote, in numpy, from the SVC's own ``dual_coef_``
+and ``intercept_``. It gives the SVC's classes (tests compare it with ``SVC.predict``); it is
+built on first use and never saved (model files hold the scikit-learn objects only).
+
 Probabilities: ``SVC(probability=...)`` is deprecated in scikit-learn 1.9, so with
 ``calibrate=True`` the tuned pipeline is wrapped in ``CalibratedClassifierCV`` (sigmoid,
 ``ensemble=False``: calibrators fitted on cross-validated decision values, one final SVC), and
@@ -155,12 +162,31 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
         )
         self.classes_ = numeric["svc"].classes_
         self.n_support_vectors_ = int(numeric["svc"].support_vectors_.shape[0])
+        self._compiled = None
         return self
 
     def predict(self, X: Sequence[GroupLike]) -> np.ndarray:
-        """The SVC's class per group."""
-        check_is_fitted(self, "pipeline_")
-        return self.pipeline_.predict(X)
+        """The SVC's class per group (computed by :class:`CompiledRBF`, the same classes)."""
+        compiled = self.compiled()
+        Z = self.features_.transform(X)
+        if len(Z) == 0:
+            return self.classes_[:0].copy()
+        return self.classes_[compiled.predict_index(Z)]
+
+    def compiled(self) -> CompiledRBF:
+        """The fitted scaler and SVC as a :class:`CompiledRBF` (built once, then cached)."""
+        compiled = getattr(self, "_compiled", None)
+        if compiled is None:
+            check_is_fitted(self, "pipeline_")
+            compiled = CompiledRBF(self.pipeline_["scale"], self.pipeline_["svc"])
+            self._compiled = compiled
+        return compiled
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The compiled predictor is a cache of arrays the SVC already holds: never saved.
+        state = super().__getstate__()
+        state.pop("_compiled", None)
+        return state
 
     def decision_function(self, X: Sequence[GroupLike]) -> np.ndarray:
         check_is_fitted(self, "pipeline_")
@@ -182,6 +208,100 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
             raise ValueError(f"gamma_grid must be non-empty and positive, got {self.gamma_grid}")
         if int(self.cv) < 2:
             raise ValueError(f"cv must be at least 2, got {self.cv}")
+
+
+class CompiledRBF:
+    """``StandardScaler`` + RBF ``SVC`` prediction in numpy, the same classes as ``SVC.predict``.
+
+    libsvm's multi-class decision is one-vs-one: for classes ``i < j`` (in ``classes_`` order,
+    pair ``p`` running (0, 1), (0, 2), ..., (1, 2), ...) the value
+    ``sum_{s in i} a[j-1, s] K(x, s) + sum_{s in j} a[i, s] K(x, s) + b[p]``
+    (``a`` the dual coefficients, ``b`` the intercepts, ``K`` the kernel
+    ``exp(-gamma |x - s|^2)``) votes for ``i`` when positive and for ``j`` otherwise; the class
+    with most votes wins, the first in ``classes_`` order on a tie. Here the squared distances
+    are one matrix product (``|z|^2 + |s|^2 - 2 z.s``); every class's share
+    ``sum_{s in c} a[r, s] K(x, s)`` of every coefficient row ``r`` is one batched product over
+    the classes' support vectors (padded with zeros to the largest class), and the vote a
+    ``bincount``. libsvm sums ``(z - s)^2`` and the products one by one instead, so the
+    decision values differ in rounding only (below 1e-11 on the shipped models); a vote could
+    flip only on a decision that close to zero.
+    """
+
+    def __init__(self, scaler: StandardScaler, svc: SVC) -> None:
+        check_is_fitted(svc, "support_vectors_")
+        if svc.kernel != "rbf" or getattr(svc, "_sparse", False):
+            raise ValueError(f"CompiledRBF needs a dense RBF SVC, got kernel={svc.kernel!r}")
+        if getattr(svc, "break_ties", False):
+            raise ValueError("CompiledRBF reproduces break_ties=False (libsvm's vote) only")
+        sv = np.ascontiguousarray(svc.support_vectors_, dtype=np.float64)
+        n_sv, n_features = sv.shape
+        self.mean = (
+            np.asarray(scaler.mean_, dtype=np.float64)
+            if getattr(scaler, "with_mean", True)
+            else np.zeros(n_features)
+        )
+        self.scale = (
+            np.asarray(scaler.scale_, dtype=np.float64)
+            if getattr(scaler, "with_std", True)
+            else np.ones(n_features)
+        )
+        self.gamma = float(svc._gamma)
+        self.support_vectors_t = np.ascontiguousarray(sv.T)
+        self.support_sq = np.einsum("ij,ij->i", sv, sv)
+        # libsvm's raw coefficients and intercepts (scikit-learn flips the public ones of a
+        # two-class SVC; the private copies are what its predict passes to libsvm).
+        coef = np.asarray(svc._dual_coef_, dtype=np.float64)  # (k - 1, n_sv)
+        self.intercept = np.asarray(svc._intercept_, dtype=np.float64)
+        counts = np.asarray(svc.n_support_, dtype=np.int64)
+        k = self.n_classes = len(counts)
+        pairs = [(i, j) for i in range(k) for j in range(i + 1, k)]
+        if len(pairs) != len(self.intercept) or coef.shape != (k - 1, n_sv):
+            raise ValueError(
+                f"an SVC of {k} classes needs {len(pairs)} intercepts and ({k - 1}, {n_sv}) "
+                f"coefficients, got {len(self.intercept)} and {coef.shape}"
+            )
+        # Support vectors of class c sit at starts[c] : starts[c] + counts[c]; the padding
+        # points at an extra zero kernel value (index n_sv).
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        width = max(int(counts.max()), 1) if k else 1
+        self.padded_index = np.full((k, width), n_sv, dtype=np.int64)
+        for c in range(k):
+            self.padded_index[c, : counts[c]] = np.arange(starts[c], starts[c] + counts[c])
+        coef_ext = np.concatenate([coef, np.zeros((k - 1, 1))], axis=1)
+        self.class_coef = np.ascontiguousarray(coef_ext[:, self.padded_index].transpose(1, 0, 2))
+        self.first = np.array([i for i, _ in pairs], dtype=np.int64)
+        self.second = np.array([j for _, j in pairs], dtype=np.int64)
+        # share[c, r] flattened: pair (i, j) reads share[i, j - 1] and share[j, i].
+        self.from_first = self.first * (k - 1) + self.second - 1
+        self.from_second = self.second * (k - 1) + self.first
+
+    def decision_ovo(self, X: np.ndarray) -> np.ndarray:
+        """libsvm's one-vs-one decision values ``(n, n_pairs)`` of raw (unscaled) features."""
+        Z = (np.asarray(X, dtype=np.float64) - self.mean) / self.scale
+        d2 = (
+            np.einsum("ij,ij->i", Z, Z)[:, None]
+            + self.support_sq
+            - 2.0 * (Z @ self.support_vectors_t)
+        )  # |z - s|^2, clipped at 0 against cancellation below
+        kernel = np.exp(-self.gamma * np.maximum(d2, 0.0))  # (n, n_sv)
+        kernel = np.concatenate([kernel, np.zeros((len(Z), 1))], axis=1)[:, self.padded_index]
+        share = np.matmul(self.class_coef, kernel[..., None])  # (n, k, k - 1, 1)
+        share = share.reshape(len(Z), -1)
+        return share[:, self.from_first] + share[:, self.from_second] + self.intercept
+
+    def predict_index(self, X: np.ndarray) -> np.ndarray:
+        """Index into ``classes_`` of the SVC's prediction for each row of raw features."""
+        X = np.asarray(X, dtype=np.float64)
+        if X.ndim != 2 or X.shape[1] != len(self.mean):
+            raise ValueError(f"expected features (n, {len(self.mean)}), got {X.shape}")
+        if self.n_classes < 2 or len(X) == 0:
+            return np.zeros(len(X), dtype=np.int64)
+        winner = np.where(self.decision_ovo(X) > 0.0, self.first, self.second)
+        offsets = self.n_classes * np.arange(len(X))[:, None]
+        votes = np.bincount((winner + offsets).ravel(), minlength=len(X) * self.n_classes).reshape(
+            len(X), self.n_classes
+        )
+        return np.argmax(votes, axis=1)
 
 
 def _numeric_pipeline() -> Pipeline:

@@ -32,6 +32,7 @@ against the paper's encoding by ``fjoin train perception``.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -50,8 +51,11 @@ COORD_CLIP = 3.0  # [group box heights] normalised coordinates are clipped to +-
 ENCODINGS: tuple[str, ...] = ("paper", "extended", "geometric")
 LABEL_ENCODINGS: tuple[str, ...] = ("onehot", "ordinal")
 N_DESCRIPTORS = 8  # per-person orientation descriptors of the extended encoding
+_LABEL_CODES = np.arange(len(CONFIDENCE_LABELS))
 N_GEOMETRY = 7  # per-person ground-plane features of the geometric encoding
 _PAIRS = ((0, 1), (0, 2), (1, 2))
+_PAIR_FIRST = np.array([a for a, _ in _PAIRS])
+_PAIR_SECOND = np.array([b for _, b in _PAIRS])
 _GEOMETRY_NAMES = ("dx", "dy", "yaw_cos", "yaw_sin", "off_centre_cos", "off_centre_sin", "radius")
 
 _NOSE, _L_EYE, _R_EYE = (
@@ -71,6 +75,10 @@ class Group:
     keypoints: np.ndarray
     image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE  # (width, height) [px]
     formation: str | None = None  # known or predicted formation, for the angle classifier
+    # Each pose's view-relative body yaw [rad] as the encoding's OrientationRegressor predicts
+    # it, when the caller already has it (the Perceiver does): the geometric encoding then
+    # skips the regressor. It must be that regressor's output, or the encoding changes.
+    view_yaw: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         kp = np.asarray(self.keypoints, dtype=np.float64)
@@ -85,6 +93,11 @@ class Group:
             raise ValueError(f"image_size must be positive (width, height), got {self.image_size}")
         object.__setattr__(self, "keypoints", kp)
         object.__setattr__(self, "image_size", (width, height))
+        if self.view_yaw is not None:
+            view_yaw = np.asarray(self.view_yaw, dtype=np.float64).reshape(-1)
+            if len(view_yaw) != len(kp):
+                raise ValueError(f"{len(kp)} poses but {len(view_yaw)} view yaws")
+            object.__setattr__(self, "view_yaw", view_yaw)
 
     def __len__(self) -> int:
         return len(self.keypoints)
@@ -107,7 +120,7 @@ def as_group(
     if isinstance(item, Group):
         if formation is None:
             return item
-        return Group(item.keypoints, item.image_size, formation)
+        return Group(item.keypoints, item.image_size, formation, item.view_yaw)
     if isinstance(item, Detections):
         return Group(item.array(), tuple(item.image_size), formation)
     if isinstance(item, np.ndarray):
@@ -134,19 +147,33 @@ def as_groups(items: Iterable[GroupLike], image_size: tuple[int, int] | None = N
     return [as_group(item, image_size) for item in items]
 
 
+# The per-frame path (the Perceiver) runs these on a handful of poses, where each numpy call's
+# overhead outweighs its arithmetic: reductions are called as ufunc methods (``np.add.reduce``
+# is ``ndarray.sum`` without its Python wrapper) and index lists are arrays made once.
+_add, _max, _min, _any = np.add.reduce, np.maximum.reduce, np.minimum.reduce, np.logical_or.reduce
+
+
 def clean_keypoints(keypoints: np.ndarray) -> np.ndarray:
     """A copy with NaN/inf coordinates zeroed and their score set to 0, scores clipped to 0..1."""
     kp = np.array(keypoints, dtype=np.float64, copy=True)
-    bad = ~np.isfinite(kp).all(axis=-1)
-    kp[bad] = 0.0
-    kp[..., 2] = np.clip(kp[..., 2], 0.0, 1.0)
+    if kp.size == 0:
+        return kp
+    # The checks first: most poses are clean already, and the fixes cost more than the tests.
+    finite = np.isfinite(kp)
+    if not np.logical_and.reduce(finite, axis=None):
+        kp[~np.logical_and.reduce(finite, axis=-1)] = 0.0
+    scores = kp[..., 2]
+    if _min(scores, axis=None) < 0.0 or _max(scores, axis=None) > 1.0:
+        kp[..., 2] = np.minimum(np.maximum(scores, 0.0), 1.0)
     return kp
 
 
 def confidence_label(scores: np.ndarray) -> np.ndarray:
     """The paper's four labels as integers: 0 low, 1 medium, 2 high, 3 very high (NaN: low)."""
-    s = np.nan_to_num(np.asarray(scores, dtype=np.float64), nan=0.0)
-    return np.digitize(s, CONFIDENCE_EDGES).astype(np.int64)
+    s = np.asarray(scores, dtype=np.float64)
+    # How many upper edges the score reaches (a NaN reaches none: low).
+    low, medium, high = CONFIDENCE_EDGES
+    return (s >= low).astype(np.int64) + (s >= medium) + (s >= high)
 
 
 def group_box(keypoints: np.ndarray, min_score: float = CONFIDENCE_EDGES[0]) -> np.ndarray:
@@ -155,24 +182,34 @@ def group_box(keypoints: np.ndarray, min_score: float = CONFIDENCE_EDGES[0]) -> 
     Falls back to every keypoint with a positive score, then to every keypoint; an empty group
     gives a zero box.
     """
-    kp = clean_keypoints(np.asarray(keypoints).reshape(-1, N_KEYPOINTS, 3)).reshape(-1, 3)
-    for use in (kp[:, 2] >= min_score, kp[:, 2] > 0.0, np.ones(len(kp), dtype=bool)):
-        if use.any():
-            xy = kp[use, :2]
-            return np.array([xy[:, 0].min(), xy[:, 1].min(), xy[:, 0].max(), xy[:, 1].max()])
-    return np.zeros(4)
+    return _group_box(clean_keypoints(np.asarray(keypoints).reshape(-1, N_KEYPOINTS, 3)), min_score)
+
+
+def _group_box(kp: np.ndarray, min_score: float = CONFIDENCE_EDGES[0]) -> np.ndarray:
+    # group_box of already cleaned keypoints (n, 17, 3).
+    kp = kp.reshape(-1, 3)
+    if len(kp) == 0:
+        return np.zeros(4)
+    score = kp[:, 2]
+    use = score >= min_score
+    if not _any(use):
+        use = score > 0.0
+        if not _any(use):
+            use = np.ones(len(kp), dtype=bool)
+    xy = kp[use, :2]
+    return np.concatenate([_min(xy, axis=0), _max(xy, axis=0)])
 
 
 def normalise_group(keypoints: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:
     """Keypoint coordinates relative to the group box (module docstring): ``(n, 17, 2)``."""
     kp = clean_keypoints(np.asarray(keypoints).reshape(-1, N_KEYPOINTS, 3))
-    x0, y0, x1, y1 = group_box(kp)
+    x0, y0, x1, y1 = _group_box(kp)
     # A degenerate box (one keypoint, a lying line) would blow values up: fall back to a tenth
     # of the image height, about a person's head-to-hip at the far end of the paper's range.
     scale = y1 - y0 if y1 - y0 > 1.0 else 0.1 * float(image_size[1])
     centre = np.array([(x0 + x1) / 2.0, (y0 + y1) / 2.0])
     xy = (kp[..., :2] - centre) / scale
-    return np.clip(xy, -COORD_CLIP, COORD_CLIP)
+    return np.minimum(np.maximum(xy, -COORD_CLIP), COORD_CLIP)
 
 
 def pose_descriptors(keypoints: np.ndarray, min_score: float = 0.5) -> np.ndarray:
@@ -188,51 +225,101 @@ def pose_descriptors(keypoints: np.ndarray, min_score: float = 0.5) -> np.ndarra
     5. eye balance: the same for the eyes.
     6. the pose's height over its width: a profile (narrow) against a frontal (wide) view.
     7. fraction of keypoints scored >= ``min_score`` (how much of the person is seen).
+
+    ``height`` and ``width`` are the extent of the keypoints scored >= ``min_score`` (of every
+    scored one when fewer than two are; 1 px at least). :func:`pose_descriptors_batch` does
+    the same for many poses at once.
     """
-    kp = clean_keypoints(np.asarray(keypoints).reshape(N_KEYPOINTS, 3))
-    score = kp[:, 2]
-    good = score >= min_score
-    use = good if good.sum() >= 2 else score > 0.0
-    if use.sum() >= 2:
-        xs, ys = kp[use, 0], kp[use, 1]
-        height = max(float(ys.max() - ys.min()), 1.0)
-        width = max(float(xs.max() - xs.min()), 1.0)
-    else:
-        height, width = 1.0, 1.0
+    return pose_descriptors_batch(np.asarray(keypoints).reshape(1, N_KEYPOINTS, 3), min_score)[0]
 
-    def pair_dx(a: int, b: int) -> float:
-        return (kp[a, 0] - kp[b, 0]) / height if good[a] and good[b] else 0.0
 
-    shoulders = [i for i in (_L_SHO, _R_SHO) if good[i]]
-    if good[_NOSE] and shoulders:
-        nose_offset = (kp[_NOSE, 0] - float(np.mean(kp[shoulders, 0]))) / height
-    else:
-        nose_offset = 0.0
-    return np.array(
-        [
-            pair_dx(_L_SHO, _R_SHO),
-            pair_dx(_L_HIP, _R_HIP),
-            nose_offset,
-            float(np.mean(score[[_NOSE, _L_EYE, _R_EYE]])),
-            float(score[_L_EAR] - score[_R_EAR]),
-            float(score[_L_EYE] - score[_R_EYE]),
-            height / width if use.sum() >= 2 else 0.0,
-            float(good.mean()),
-        ]
+_LEFT_PAIRS = np.array([_L_SHO, _L_HIP])  # shoulders, hips: the person's left ...
+_RIGHT_PAIRS = np.array([_R_SHO, _R_HIP])  # ... and right joint
+_LEFT_FACE = np.array([_L_EAR, _L_EYE])
+_RIGHT_FACE = np.array([_R_EAR, _R_EYE])
+
+
+def pose_descriptors_batch(keypoints: np.ndarray, min_score: float = 0.5) -> np.ndarray:
+    """:func:`pose_descriptors` of poses ``(n, 17, 3)``: ``(n, 8)``, vectorised over poses."""
+    return _descriptors(
+        clean_keypoints(np.asarray(keypoints).reshape(-1, N_KEYPOINTS, 3)), min_score
     )
+
+
+def _descriptors(kp: np.ndarray, min_score: float = 0.5) -> np.ndarray:
+    # pose_descriptors_batch of already cleaned keypoints (n, 17, 3).
+    x, score = kp[..., 0], kp[..., 2]
+    good = score >= min_score
+    n_good = _add(good, axis=1)
+    use = np.where((n_good >= 2)[:, None], good, score > 0.0)
+    enough = _add(use, axis=1) >= 2
+    # Unused keypoints at +-inf leave the extremes to the used ones (an empty set gives
+    # -inf, which the 1 px floor and ``enough`` replace). Columns: width, height.
+    seen = use[..., None]
+    extent = _max(np.where(seen, kp[..., :2], -np.inf), axis=1) - _min(
+        np.where(seen, kp[..., :2], np.inf), axis=1
+    )
+    extent = np.where(enough[:, None], np.maximum(extent, 1.0), 1.0)
+    width, height = extent[:, 0], extent[:, 1]
+    out = np.empty((len(kp), N_DESCRIPTORS))
+    out[:, 0:2] = np.where(
+        good[:, _LEFT_PAIRS] & good[:, _RIGHT_PAIRS],
+        (x[:, _LEFT_PAIRS] - x[:, _RIGHT_PAIRS]) / height[:, None],
+        0.0,
+    )
+    left, right = good[:, _L_SHO], good[:, _R_SHO]
+    shoulders_x = np.where(
+        left & right,
+        (x[:, _L_SHO] + x[:, _R_SHO]) / 2.0,
+        np.where(left, x[:, _L_SHO], x[:, _R_SHO]),
+    )
+    out[:, 2] = np.where(good[:, _NOSE] & (left | right), (x[:, _NOSE] - shoulders_x) / height, 0.0)
+    out[:, 3] = (score[:, _NOSE] + score[:, _L_EYE] + score[:, _R_EYE]) / 3.0
+    out[:, 4:6] = score[:, _LEFT_FACE] - score[:, _RIGHT_FACE]
+    out[:, 6] = np.where(enough, height / width, 0.0)
+    out[:, 7] = n_good / N_KEYPOINTS
+    return out
+
+
+def pose_boxes(keypoints: np.ndarray, min_score: float = CONFIDENCE_EDGES[0]) -> np.ndarray:
+    """:func:`group_box` of each pose ``(n, 17, 3)`` on its own: ``(n, 4)``, vectorised."""
+    return _pose_boxes(
+        clean_keypoints(np.asarray(keypoints).reshape(-1, N_KEYPOINTS, 3)), min_score
+    )
+
+
+def _pose_boxes(kp: np.ndarray, min_score: float = CONFIDENCE_EDGES[0]) -> np.ndarray:
+    # pose_boxes of already cleaned keypoints (n, 17, 3).
+    score = kp[..., 2]
+    # The same fallbacks as group_box: keypoints >= min_score, else any scored, else all.
+    use = score >= min_score
+    fallback = ~_any(use, axis=1)
+    if _any(fallback, axis=None):
+        use[fallback] = (score > 0.0)[fallback]
+        use[~_any(use, axis=1)] = True
+    seen = use[..., None]
+    lo = _min(np.where(seen, kp[..., :2], np.inf), axis=1)
+    hi = _max(np.where(seen, kp[..., :2], -np.inf), axis=1)
+    return np.concatenate([lo, hi], axis=1)
 
 
 def _select_slots(kp: np.ndarray, max_people: int) -> np.ndarray:
     # Keep the best-seen people, then restore left-to-right order (input order).
+    return kp[_slot_indices(kp, max_people)]
+
+
+def _slot_indices(kp: np.ndarray, max_people: int) -> np.ndarray:
     if len(kp) <= max_people:
-        return kp
+        return np.arange(len(kp))
     mean_score = clean_keypoints(kp)[:, :, 2].mean(axis=1)
-    keep = np.sort(np.argsort(-mean_score, kind="stable")[:max_people])
-    return kp[keep]
+    return np.sort(np.argsort(-mean_score, kind="stable")[:max_people])
 
 
-class PoseFeatures(TransformerMixin, BaseEstimator):
+class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
     """Groups of poses -> fixed-length feature vectors (the paper's encoding by default).
+
+    (``auto_wrap_output_keys=None``: ``transform`` returns its array as it is, without
+    scikit-learn's ``set_output`` wrapper, which costs more than encoding one group.)
 
     Parameters
     ----------
@@ -296,30 +383,59 @@ class PoseFeatures(TransformerMixin, BaseEstimator):
         check_is_fitted(self, "n_output_features_")
         groups = as_groups(X)
         out = np.zeros((len(groups), self.n_output_features_))
-        per_group = self._batch_geometry(groups)
-        for row, group in enumerate(groups):
-            out[row] = self._encode(group, per_group[row])
+        slots = [_slot_indices(g.keypoints, int(self.max_people)) for g in groups]
+        kept = [g.keypoints[k] for g, k in zip(groups, slots, strict=True)]
+        sizes = [len(k) for k in kept]
+        # Everything per pose is computed once for all poses of all groups (one call each
+        # costs about as much as a call for one pose).
+        allkp = (
+            clean_keypoints(np.concatenate(kept)) if sum(sizes) else np.zeros((0, N_KEYPOINTS, 3))
+        )
+        per_pose: dict[str, np.ndarray] = {}
+        if self._raw():
+            per_pose["labels"] = confidence_label(allkp[..., 2])
+        if self.encoding != "paper":
+            per_pose["descriptors"] = _descriptors(allkp)
+            per_pose["boxes"] = _pose_boxes(allkp)
+        if self.encoding == "geometric":
+            known = all(g.view_yaw is not None for g in groups)
+            view_yaw = (
+                np.concatenate([g.view_yaw[k] for g, k in zip(groups, slots, strict=True)])
+                if known and groups
+                else None
+            )
+            per_pose["ground"], per_pose["yaw"] = self._pose_geometry(
+                allkp, groups, sizes, view_yaw
+            )
+        at = 0
+        for row, (group, n) in enumerate(zip(groups, sizes, strict=True)):
+            mine = {name: values[at : at + n] for name, values in per_pose.items()}
+            self._encode_into(out[row], group, allkp[at : at + n], mine)
+            at += n
         return out
 
-    def _batch_geometry(self, groups: list[Group]) -> list[tuple[np.ndarray, np.ndarray] | None]:
-        # One regressor call for every pose of every group (the per-call cost dominates).
-        if self.encoding != "geometric":
-            return [None] * len(groups)
-        kept = [_select_slots(g.keypoints, int(self.max_people)) for g in groups]
-        out: list[tuple[np.ndarray, np.ndarray] | None] = []
-        sizes = {g.image_size for g in groups}
-        if len(sizes) == 1 and kept:
-            allkp = np.concatenate(kept) if any(len(k) for k in kept) else np.zeros((0, 17, 3))
-            ground, yaw = pose_geometry(allkp, groups[0].image_size, self.orientation, self.camera)
-            at = 0
-            for k in kept:
-                out.append((ground[at : at + len(k)], yaw[at : at + len(k)]))
-                at += len(k)
-            return out
-        return [
-            pose_geometry(k, g.image_size, self.orientation, self.camera)
-            for k, g in zip(kept, groups, strict=True)
-        ]
+    def _pose_geometry(
+        self,
+        allkp: np.ndarray,
+        groups: list[Group],
+        sizes: list[int],
+        view_yaw: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        # One regressor call for every pose of every group when they share an image size.
+        if len({g.image_size for g in groups}) <= 1:
+            size = groups[0].image_size if groups else DEFAULT_IMAGE_SIZE
+            return pose_geometry(allkp, size, self.orientation, self.camera, view_yaw)
+        ground, yaw, at = np.zeros((len(allkp), 2)), np.zeros(len(allkp)), 0
+        for g, n in zip(groups, sizes, strict=True):
+            ground[at : at + n], yaw[at : at + n] = pose_geometry(
+                allkp[at : at + n],
+                g.image_size,
+                self.orientation,
+                self.camera,
+                None if view_yaw is None else view_yaw[at : at + n],
+            )
+            at += n
+        return ground, yaw
 
     def get_feature_names_out(self, input_features: Any = None) -> np.ndarray:
         check_is_fitted(self, "feature_names_")
@@ -364,49 +480,51 @@ class PoseFeatures(TransformerMixin, BaseEstimator):
             names += [f"formation_{f}" for f in self.formations]
         return names
 
-    def _encode(self, group: Group, geo: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
-        kp = _select_slots(group.keypoints, int(self.max_people))
-        xy = normalise_group(kp, group.image_size) if len(kp) else np.zeros((0, N_KEYPOINTS, 2))
-        labels = confidence_label(clean_keypoints(kp)[..., 2]) if len(kp) else np.zeros((0, 17))
-        box = group_box(kp) if len(kp) else np.zeros(4)
+    def _encode_into(
+        self, row: np.ndarray, group: Group, kp: np.ndarray, per_pose: dict[str, np.ndarray]
+    ) -> None:
+        # ``kp``: the group's kept, cleaned poses; ``per_pose``: their rows of transform's
+        # per-pose arrays. Slots beyond the group's people stay zero.
+        n = len(kp)
+        slots = row[: int(self.max_people) * self._slot_width()].reshape(int(self.max_people), -1)
+        box = _group_box(kp)
         box_h = max(box[3] - box[1], 1.0)
+        geo = (per_pose["ground"], per_pose["yaw"]) if self.encoding == "geometric" else None
         geometry, pairs = self._geometry(kp, geo)
-        parts: list[np.ndarray] = []
-        for slot in range(int(self.max_people)):
-            row = np.zeros(self._slot_width())
-            if slot < len(kp):
-                row[0] = 1.0
-                at = 1
-                if not self._raw():
-                    pass
-                elif self.label_encoding == "onehot":
-                    row[at : at + 2 * N_KEYPOINTS] = xy[slot].reshape(-1)
-                    at += 2 * N_KEYPOINTS
-                    onehot = np.zeros((N_KEYPOINTS, 4))
-                    onehot[np.arange(N_KEYPOINTS), labels[slot].astype(int)] = 1.0
-                    row[at : at + 4 * N_KEYPOINTS] = onehot.reshape(-1)
+        if n:
+            slots[:n, 0] = 1.0
+            at = 1
+            if self._raw():
+                slots[:n, at : at + 2 * N_KEYPOINTS] = normalise_group(
+                    kp, group.image_size
+                ).reshape(n, -1)
+                at += 2 * N_KEYPOINTS
+                labels = per_pose["labels"]
+                if self.label_encoding == "onehot":
+                    onehot = np.zeros((n, N_KEYPOINTS, 4))
+                    np.put_along_axis(onehot, labels[..., None], 1.0, axis=2)
+                    slots[:n, at : at + 4 * N_KEYPOINTS] = onehot.reshape(n, -1)
                     at += 4 * N_KEYPOINTS
                 else:
-                    row[at : at + 2 * N_KEYPOINTS] = xy[slot].reshape(-1)
-                    at += 2 * N_KEYPOINTS
-                    row[at : at + N_KEYPOINTS] = labels[slot] / 3.0
+                    slots[:n, at : at + N_KEYPOINTS] = labels / 3.0
                     at += N_KEYPOINTS
-                if self.encoding != "paper":
-                    row[at : at + N_DESCRIPTORS] = pose_descriptors(kp[slot])
-                    top, bottom = group_box(kp[slot])[[1, 3]]
-                    row[at + N_DESCRIPTORS] = (bottom - top) / box_h
-                    at += N_DESCRIPTORS + 1
-                if self.encoding == "geometric":
-                    row[at : at + N_GEOMETRY] = geometry[slot]
-            parts.append(row)
+            if self.encoding != "paper":
+                slots[:n, at : at + N_DESCRIPTORS] = per_pose["descriptors"]
+                boxes = per_pose["boxes"]
+                slots[:n, at + N_DESCRIPTORS] = (boxes[:, 3] - boxes[:, 1]) / box_h
+                at += N_DESCRIPTORS + 1
+            if self.encoding == "geometric":
+                slots[:n, at : at + N_GEOMETRY] = geometry
+        at = slots.size
         if self.encoding != "paper":
-            aspect = (box[2] - box[0]) / box_h if len(kp) else 0.0
-            parts.append(np.array([len(group.keypoints) / self.max_people, aspect]))
+            aspect = (box[2] - box[0]) / box_h if n else 0.0
+            row[at : at + 2] = (len(group.keypoints) / self.max_people, aspect)
+            at += 2
         if self.encoding == "geometric":
-            parts.append(pairs)
+            row[at : at + len(pairs)] = pairs
+            at += len(pairs)
         if self.formation_feature:
-            parts.append(self._formation_onehot(group.formation))
-        return np.concatenate(parts)
+            row[at : at + len(self.formations)] = self._formation_onehot(group.formation)
 
     def _geometry(
         self, kp: np.ndarray, geo: tuple[np.ndarray, np.ndarray] | None
@@ -418,29 +536,24 @@ class PoseFeatures(TransformerMixin, BaseEstimator):
         if self.encoding != "geometric" or len(kp) == 0 or geo is None:
             return np.zeros((len(kp), N_GEOMETRY)), pairs
         ground, yaw = geo
-        centre = ground.mean(axis=0)
-        rel = ground - centre
+        n = len(kp)
+        rel = ground - _add(ground, axis=0) / n  # offsets from the members' centroid
+        radius = np.hypot(rel[:, 0], rel[:, 1])
         to_centre = np.arctan2(-rel[:, 1], -rel[:, 0])
-        near = np.hypot(rel[:, 0], rel[:, 1]) < 0.05  # a lone person is their own centre
-        off = np.where(near, 0.0, yaw - to_centre)
-        geometry = np.column_stack(
-            [
-                rel,
-                np.cos(yaw),
-                np.sin(yaw),
-                np.cos(off),
-                np.sin(off),
-                np.hypot(rel[:, 0], rel[:, 1]),
-            ]
-        )
-        for k, (a, b) in enumerate(_PAIRS):
-            if b < len(kp):
-                d = yaw[b] - yaw[a]
-                pairs[3 * k : 3 * k + 3] = [
-                    np.cos(d),
-                    np.sin(d),
-                    np.hypot(*(ground[b] - ground[a])),
-                ]
+        off = np.where(radius < 0.05, 0.0, yaw - to_centre)  # a lone person: their own centre
+        geometry = np.empty((n, N_GEOMETRY))
+        geometry[:, 0:2] = rel
+        geometry[:, 2], geometry[:, 3] = np.cos(yaw), np.sin(yaw)
+        geometry[:, 4], geometry[:, 5] = np.cos(off), np.sin(off)
+        geometry[:, 6] = radius
+        present = _PAIR_SECOND < n
+        if _any(present, axis=None):
+            a, b = _PAIR_FIRST[present], _PAIR_SECOND[present]
+            turn = yaw[b] - yaw[a]
+            apart = ground[b] - ground[a]
+            grid = pairs.reshape(len(_PAIRS), 3)
+            grid[present, 0], grid[present, 1] = np.cos(turn), np.sin(turn)
+            grid[present, 2] = np.hypot(apart[:, 0], apart[:, 1])
         return geometry, pairs
 
     def _formation_onehot(self, formation: str | None) -> np.ndarray:
@@ -503,19 +616,41 @@ def estimate_ground(
     it to the ground plane, the rest scale it by the body's size - and the lateral offset
     follows from the torso's image column. Poses with no usable keypoint are NaN.
     """
-    kp = clean_keypoints(np.asarray(keypoints).reshape(-1, N_KEYPOINTS, 3))
-    out = np.full((len(kp), 2), np.nan)
-    if len(kp) == 0:
-        return out
-    width, height = image_size
+    return _estimate_ground(
+        clean_keypoints(np.asarray(keypoints).reshape(-1, N_KEYPOINTS, 3)),
+        image_size,
+        camera,
+        min_score,
+    )
+
+
+@functools.lru_cache(maxsize=32)
+def _camera_constants(camera: GroundCamera, width: int) -> tuple[float, float, float]:
+    # Focal length [px], cosine and sine of the pitch: per camera, not per frame.
     fx = 0.5 * width / np.tan(np.radians(camera.hfov_deg) / 2.0)
-    cp, sp = np.cos(np.radians(camera.pitch_deg)), np.sin(np.radians(camera.pitch_deg))
-    usable = np.isfinite(KEYPOINT_HEIGHT_FRACTION)
-    frac = np.nan_to_num(KEYPOINT_HEIGHT_FRACTION)
+    pitch = np.radians(camera.pitch_deg)
+    return float(fx), float(np.cos(pitch)), float(np.sin(pitch))
+
+
+_HEIGHT_KNOWN = np.isfinite(KEYPOINT_HEIGHT_FRACTION)
+_HEIGHT_FRACTION = np.nan_to_num(KEYPOINT_HEIGHT_FRACTION)
+_TORSO_MASK = np.isin(np.arange(N_KEYPOINTS), _TORSO)
+
+
+def _estimate_ground(
+    kp: np.ndarray, image_size: tuple[int, int], camera: GroundCamera, min_score: float
+) -> np.ndarray:
+    # estimate_ground of already cleaned keypoints (n, 17, 3).
+    if len(kp) == 0:
+        return np.full((0, 2), np.nan)
+    width, height = image_size
+    fx, cp, sp = _camera_constants(camera, int(width))
+    usable, frac = _HEIGHT_KNOWN, _HEIGHT_FRACTION
     score = kp[:, :, 2]
-    use = usable & (score >= min_score)
-    few = use.sum(axis=1) < 2
-    use[few] = (usable & (score > 0.0))[few]
+    confident = score >= min_score
+    use = usable & confident
+    few = _add(use, axis=1) < 2
+    use = np.where(few[:, None], usable & (score > 0.0), use)
     t = (kp[:, :, 1] - 0.5 * height) / fx
     denom = t * cp + sp
     ratio = (t * sp - cp) / np.where(np.abs(denom) < 1e-6, 1e-6, denom)
@@ -523,20 +658,21 @@ def estimate_ground(
     w2 = np.where(use, score, 0.0) ** 2
     lam2 = STATURE_PRIOR_WEIGHT**2
     # Normal equations of min sum w^2 (D - a H - b)^2 + lam^2 (H - H0)^2, per pose.
-    s_w, s_a, s_aa = w2.sum(1), (w2 * a).sum(1), (w2 * a * a).sum(1) + lam2
-    s_b, s_ab = (w2 * b).sum(1), (w2 * a * b).sum(1) - lam2 * MEAN_STATURE
+    w2a = w2 * a
+    s_w, s_a, s_aa = _add(w2, axis=1), _add(w2a, axis=1), _add(w2a * a, axis=1) + lam2
+    s_b, s_ab = _add(w2 * b, axis=1), _add(w2a * b, axis=1) - lam2 * MEAN_STATURE
     det = s_w * s_aa - s_a * s_a
-    ok = use.any(axis=1) & (np.abs(det) > 1e-12)
+    ok = _any(use, axis=1) & (np.abs(det) > 1e-12)
     safe = np.where(ok, det, 1.0)
     dist = (s_b * s_aa - s_a * s_ab) / safe
     stature = (s_w * -s_ab + s_a * s_b) / safe
-    torso = np.zeros_like(use)
-    torso[:, _TORSO] = score[:, _TORSO] >= min_score
-    cols = np.where(torso.any(axis=1)[:, None], torso, use)
-    u = (kp[:, :, 0] * cols).sum(1) / np.maximum(cols.sum(1), 1)
+    torso = _TORSO_MASK & confident
+    cols = np.where(_any(torso, axis=1)[:, None], torso, use)
+    u = _add(kp[:, :, 0] * cols, axis=1) / np.maximum(_add(cols, axis=1), 1)
     z_cam = dist * cp - (0.6 * stature - camera.height) * sp
-    out[ok, 0] = dist[ok]
-    out[ok, 1] = (-(u - 0.5 * width) * z_cam / fx)[ok]
+    out = np.empty((len(kp), 2))
+    out[:, 0] = np.where(ok, dist, np.nan)
+    out[:, 1] = np.where(ok, -(u - 0.5 * width) * z_cam / fx, np.nan)
     return out
 
 
@@ -545,18 +681,24 @@ def pose_geometry(
     image_size: tuple[int, int],
     orientation: Any,
     camera: GroundCamera | None = None,
+    view_yaw: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Ground positions ``(n, 2)`` [m] and body yaws ``(n,)`` [rad], robot frame, of poses.
 
     Positions from :func:`estimate_ground` (NaN -> 0), yaws from a fitted
-    :class:`OrientationRegressor` (``orientation``) and each person's bearing.
+    :class:`OrientationRegressor` (``orientation``) and each person's bearing; ``view_yaw``,
+    when given, is that regressor's output already computed (it is then not called).
     """
     kp = np.asarray(keypoints, dtype=np.float64).reshape(-1, N_KEYPOINTS, 3)
     if len(kp) == 0:
         return np.zeros((0, 2)), np.zeros(0)
-    ground = np.nan_to_num(estimate_ground(kp, image_size, camera or GroundCamera()), nan=0.0)
+    ground = estimate_ground(kp, image_size, camera or GroundCamera())
+    ground = np.where(np.isnan(ground), 0.0, ground)  # as np.nan_to_num(nan=0.0) ...
+    if not np.logical_and.reduce(np.isfinite(ground), axis=None):
+        ground = np.nan_to_num(ground)  # ... which also clamps infinities
     bearing = np.arctan2(ground[:, 1], ground[:, 0])
-    yaw = np.angle(np.exp(1j * (orientation.predict(kp) + bearing + np.pi)))
+    relative = orientation.predict(kp) if view_yaw is None else np.asarray(view_yaw, float)
+    yaw = np.angle(np.exp(1j * (relative + bearing + np.pi)))
     return ground, yaw
 
 
@@ -569,22 +711,17 @@ def single_pose_encoding(keypoints: np.ndarray) -> np.ndarray:
     if n == 0:
         return np.zeros((0, N_KEYPOINTS * 6 + N_DESCRIPTORS))
     score = kp[:, :, 2]
-    # The box of each pose: keypoints >= 0.25, else any scored, else all (as group_box).
-    use = score >= CONFIDENCE_EDGES[0]
-    fallback = ~use.any(axis=1)
-    use[fallback] = (score > 0.0)[fallback]
-    fallback = ~use.any(axis=1)
-    use[fallback] = True
-    big = np.where(use[..., None], kp[..., :2], np.inf)
-    small = np.where(use[..., None], kp[..., :2], -np.inf)
-    lo, hi = big.min(axis=1), small.max(axis=1)  # (n, 2)
+    box = _pose_boxes(kp)  # each pose's own box, as group_box gives it
+    lo, hi = box[:, :2], box[:, 2:]
     box_h = hi[:, 1] - lo[:, 1]
     scale = np.where(box_h > 1.0, box_h, 0.1 * DEFAULT_IMAGE_SIZE[1])
     centre = (lo + hi) / 2.0
-    xy = np.clip((kp[..., :2] - centre[:, None, :]) / scale[:, None, None], -COORD_CLIP, COORD_CLIP)
-    onehot = np.zeros((n, N_KEYPOINTS, 4))
-    np.put_along_axis(onehot, confidence_label(score)[..., None], 1.0, axis=2)
-    desc = np.stack([pose_descriptors(p) for p in kp])
+    xy = np.minimum(
+        np.maximum((kp[..., :2] - centre[:, None, :]) / scale[:, None, None], -COORD_CLIP),
+        COORD_CLIP,
+    )
+    onehot = (confidence_label(score)[..., None] == _LABEL_CODES).astype(np.float64)
+    desc = _descriptors(kp)
     return np.concatenate([xy.reshape(n, -1), onehot.reshape(n, -1), desc], axis=1)
 
 

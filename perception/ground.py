@@ -81,6 +81,26 @@ class PersonEstimate:
     confidence: float  # 0..1, the pose's score scaled by how the estimate was made
     source: str  # "depth", "ankles", "hips": where the position came from
     pose: Pose
+    # [rad] the learned facing relative to the line of sight (0: facing the camera), as the
+    # orientation regressor gave it; None when the geometric rules decided the facing.
+    view_yaw: float | None = None
+
+
+_SOURCE_WEIGHT = {"depth": 1.0, "ankles": 0.8, "hips": 0.5}  # confidence of each position source
+
+
+def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Median over axis 1 of ``values (n, k, c)`` where ``mask (n, k)``; NaN where none is.
+
+    The same numbers as ``np.median`` of each row's masked values: the middle of the sorted
+    values, the mean of the two middle ones for an even count."""
+    ordered = np.sort(np.where(mask[..., None], values, np.inf), axis=1)  # masked go last
+    count = mask.sum(axis=1)
+    low = np.take_along_axis(ordered, np.maximum(count - 1, 0)[:, None, None] // 2, axis=1)[:, 0]
+    high = np.take_along_axis(ordered, (count // 2)[:, None, None], axis=1)[:, 0]
+    with np.errstate(invalid="ignore"):
+        median = (low + high) / 2.0
+    return np.where((count > 0)[:, None], median, np.nan)
 
 
 def _rotation(pitch: float) -> np.ndarray:
@@ -137,22 +157,69 @@ class GroundProjector:
     def estimate_all(
         self, poses: list[Pose], depth: np.ndarray | None = None
     ) -> list[PersonEstimate]:
-        """:meth:`estimate` for every pose (those with nothing usable are left out), with the
-        learned facing predicted for all of them at once."""
-        learned = self.orientation is not None
-        people = [
-            e
-            for e in (self.estimate(p, depth, learned=False, facing=not learned) for p in poses)
-            if e
-        ]
-        if learned and people:
-            relative = self.orientation.predict(np.stack([e.pose.keypoints for e in people]))
-            for e, rel in zip(people, relative):
-                to_camera = math.atan2(
-                    self.origin[1] - e.position[1], self.origin[0] - e.position[0]
+        """:meth:`estimate` for every pose (those with nothing usable are left out).
+
+        With the learned facing, the positions of all poses are found at once
+        (:meth:`positions`, the same rules as :meth:`estimate`) and the regressor is called
+        once for everyone; without it, pose by pose.
+        """
+        if self.orientation is None:
+            return [e for e in (self.estimate(p, depth, learned=False) for p in poses) if e]
+        if not poses:
+            return []
+        centres, sources = self.positions(np.stack([p.keypoints for p in poses]), depth)
+        keep = [i for i, src in enumerate(sources) if src]
+        if not keep:
+            return []
+        relative = self.orientation.predict(np.stack([poses[i].keypoints for i in keep]))
+        people = []
+        for i, rel in zip(keep, relative, strict=True):
+            centre = centres[i]
+            to_camera = math.atan2(self.origin[1] - centre[1], self.origin[0] - centre[0])
+            people.append(
+                PersonEstimate(
+                    centre,
+                    math.remainder(to_camera + float(rel), 2 * math.pi),
+                    _SOURCE_WEIGHT[sources[i]] * float(poses[i].score),
+                    sources[i],
+                    poses[i],
+                    float(rel),
                 )
-                e.yaw = math.remainder(to_camera + float(rel), 2 * math.pi)
+            )
         return people
+
+    def positions(
+        self, keypoints: np.ndarray, depth: np.ndarray | None = None
+    ) -> tuple[np.ndarray, list[str]]:
+        """Ground positions ``(n, 2)`` [m] of poses ``(n, 17, 3)`` and where each came from
+        (``"depth"``, ``"ankles"``, ``"hips"``, or ``""`` with a NaN position: nothing usable),
+        as :meth:`estimate` finds them, vectorised over the poses."""
+        kp = np.asarray(keypoints, dtype=np.float64).reshape(-1, 17, 3)
+        n = len(kp)
+        ok = np.isfinite(kp).all(axis=2) & (kp[:, :, 2] >= MIN_SCORE)
+        centres = np.full((n, 2), np.nan)
+        sources = [""] * n
+        if depth is not None and n:
+            h, w = depth.shape
+            body = np.array(_TORSO + _HEAD)
+            uv = np.where(ok[:, body, None], kp[:, body, :2], 0.0)  # (n, 9, 2)
+            cols = np.clip(uv[..., 0].astype(int), 0, w - 1)
+            rows = np.clip(uv[..., 1].astype(int), 0, h - 1)
+            d = depth[rows, cols].astype(float)
+            good = ok[:, body] & np.isfinite(d) & (d > 0.05)
+            rays = self.rays(uv.reshape(-1, 2)).reshape(n, len(body), 3)
+            # Depth sees the surface: the axis lies a little further along each ray.
+            flat = rays[..., :2] / np.linalg.norm(rays[..., :2], axis=2, keepdims=True)
+            axis = (self.origin[:2] + rays[..., :2] * d[..., None]) + SURFACE_TO_CENTRE * flat
+            found = _masked_median(axis, good)
+            for i in np.flatnonzero(good.any(axis=1)):
+                centres[i], sources[i] = found[i], "depth"
+        for i in range(n):
+            if not sources[i] and ok[i].any():
+                centre, source = self._plane_position(kp[i], ok[i])
+                if centre is not None:
+                    centres[i], sources[i] = centre, source
+        return centres, sources
 
     def estimate(
         self, pose: Pose, depth: np.ndarray | None = None, learned: bool = True, facing: bool = True
@@ -184,9 +251,12 @@ class GroundProjector:
             if centre is None:
                 return None
         yaw = self._facing(kp, ok, depth, centre) if facing else 0.0
-        weight = {"depth": 1.0, "ankles": 0.8, "hips": 0.5}[source]
         return PersonEstimate(
-            np.asarray(centre, dtype=float), yaw, weight * float(pose.score), source, pose
+            np.asarray(centre, dtype=float),
+            yaw,
+            _SOURCE_WEIGHT[source] * float(pose.score),
+            source,
+            pose,
         )
 
     def _depth_points(self, kp: np.ndarray, ok: np.ndarray, depth: np.ndarray) -> np.ndarray:

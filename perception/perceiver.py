@@ -43,6 +43,8 @@ from fjoin_env.formations import (
     viewing_bin,
 )
 from fjoin_env.frames import CameraIntrinsics, EgoFrame
+from perception.classifiers import split_joint_label
+from perception.features import Group
 from perception.ground import CameraMount, GroundProjector, PersonEstimate
 from perception.groups import GroupParams, detect
 from perception.keypoints import Detections
@@ -135,6 +137,11 @@ class Perceiver:
         self.group_params = group_params or GroupParams()
         self.target = _check_target(target)
         self.robot_radius = robot_radius
+        joint = self.models.get("joint")
+        encoder = getattr(getattr(joint, "features_", None), "orientation", None)
+        # The people's learned facings can stand in for the joint encoding's own regressor
+        # only when it is the same regressor (``fjoin train perception`` ships one for both).
+        self._shared_view_yaw = same_regressor(self.projector.orientation, encoder)
 
     # -- entry points --------------------------------------------------------------------------
     def perceive(
@@ -181,8 +188,6 @@ class Perceiver:
         ]
 
     def _crf_group(self, people, xy, yaw, detections) -> list[GroupSeen]:
-        from perception.features import Group
-
         kp = np.stack([p.pose.keypoints for p in people])
         labels = self.models["crf"].predict([Group(kp, detections.image_size)])[0]
         members = [i for i, lab in enumerate(labels) if lab == "G"]
@@ -208,10 +213,7 @@ class Perceiver:
         angle = viewing_angle(check, center, widest, (0.0, 0.0))
         view = viewing_bin(check, angle)
         if formation in PAPER_FORMATIONS and "joint" in self.models:
-            keypoints = np.stack([people[m].pose.keypoints for m in members])
-            from perception.classifiers import split_joint_label
-
-            formation, view = split_joint_label(self._classify_joint(keypoints))
+            formation, view = split_joint_label(self._classify_joint([people[m] for m in members]))
             methods["formation"] = methods["view_angle"] = "svm"
         return GroupSeen(
             members,
@@ -226,16 +228,21 @@ class Perceiver:
             methods,
         )
 
-    def _classify_joint(self, keypoints: np.ndarray) -> str:
-        """The paper's joint formation + viewing-angle SVM: one decision for both.
+    def _classify_joint(self, members: list[PersonEstimate]) -> str:
+        """The paper's joint formation + viewing-angle SVM on the members' keypoints: one
+        decision for both.
 
-        ``predict`` only: with 27 classes, scikit-learn's one-vs-rest decision values (and so
-        calibrated probabilities) cost several milliseconds a frame, over the Perceiver's
+        The members' learned view-relative facings go along with their keypoints, so that the
+        geometric encoding does not run the orientation regressor a second time (the same
+        regressor gave them, so the encoding is the same). ``predict`` only: with 27 classes,
+        calibrated probabilities cost several milliseconds a frame, over the Perceiver's
         budget; the formation's confidence stays the members' mean pose confidence.
         """
-        from perception.features import Group
-
-        return str(self.models["joint"].predict([Group(keypoints)])[0])
+        keypoints = np.stack([p.pose.keypoints for p in members])
+        view_yaw = [p.view_yaw for p in members]
+        known = self._shared_view_yaw and all(v is not None for v in view_yaw)
+        group = Group(keypoints, view_yaw=np.array(view_yaw, dtype=float) if known else None)
+        return str(self.models["joint"].predict([group])[0])
 
     def _choose(self, groups: list[GroupSeen], target: str | tuple[float, float]) -> int | None:
         if not groups:
@@ -247,6 +254,34 @@ class Perceiver:
             range(len(groups))
         )
         return min(seen, key=lambda i: float(np.hypot(*groups[i].center)))
+
+
+def same_regressor(a: Any, b: Any) -> bool:
+    """Whether two fitted orientation regressors (bare or in a ``FrozenEstimator``) hold the
+    same scaler and network weights, so give the same predictions."""
+    a, b = (getattr(r, "estimator", r) for r in (a, b))
+    if a is None or b is None:
+        return False
+    if a is b:
+        return True
+    try:
+        arrays_a = [a.scaler_.mean_, a.scaler_.scale_, *a.mlp_.coefs_, *a.mlp_.intercepts_]
+        arrays_b = [b.scaler_.mean_, b.scaler_.scale_, *b.mlp_.coefs_, *b.mlp_.intercepts_]
+        same_net = (a.mlp_.activation, a.mlp_.out_activation_) == (
+            b.mlp_.activation,
+            b.mlp_.out_activation_,
+        )
+    except AttributeError:
+        return False
+    return (
+        type(a) is type(b)
+        and same_net
+        and len(arrays_a) == len(arrays_b)
+        and all(
+            x.shape == y.shape and np.array_equal(x, y)
+            for x, y in zip(arrays_a, arrays_b, strict=True)
+        )
+    )
 
 
 def _check_target(target: Any) -> str | tuple[float, float]:

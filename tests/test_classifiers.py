@@ -115,3 +115,39 @@ def test_per_class_scores() -> None:
     assert s["weighted"]["f1"] == pytest.approx((2 / 3 + 0.8) / 2)
     with pytest.raises(ValueError):
         per_class_scores([], [])
+
+
+@pytest.mark.parametrize("classes", [2, 4, 27])
+def test_compiled_prediction_is_the_svcs(views, classes) -> None:
+    groups, kinds, bins = views
+    if classes == 27:
+        labels = [joint_label(k, b) for k, b in zip(kinds, bins, strict=True)]
+    elif classes == 4:
+        labels = list(kinds)
+    else:  # two classes: scikit-learn flips the public coefficients, libsvm's stay
+        labels = ["triangle" if k == "triangle" else "other" for k in kinds]
+    train, test = slice(0, None, 2), slice(1, None, 2)
+    clf = SVMClassifier(calibrate=False, **SMALL).fit(groups[train], labels[train])
+    Z = clf.features_.transform(groups[test] + groups[train])
+    reference = clf.pipeline_[1:].predict(Z)  # scaler + scikit-learn's SVC.predict
+    np.testing.assert_array_equal(clf.predict(groups[test] + groups[train]), reference)
+    svc = clf.pipeline_["svc"]
+    svc.decision_function_shape = "ovo"
+    expected = svc.decision_function(clf.pipeline_["scale"].transform(Z)).reshape(len(Z), -1)
+    svc.decision_function_shape = "ovr"
+    ovo = clf.compiled().decision_ovo(Z)
+    if classes == 2:
+        ovo = -ovo  # scikit-learn's two-class decision is libsvm's, negated
+    np.testing.assert_allclose(ovo, expected, atol=1e-9)
+    assert clf.predict([]).shape == (0,)
+
+
+def test_compiled_predictor_is_not_saved(views, tmp_path) -> None:
+    from perception.model_io import load_model, save_model
+
+    groups, kinds, _ = views
+    clf = formation_classifier(calibrate=False, **SMALL).fit(groups, kinds)
+    clf.predict(groups[:3])  # builds the cache
+    assert "_compiled" not in clf.__getstate__()
+    loaded = load_model(save_model(clf, tmp_path / "f.fjm"))
+    np.testing.assert_array_equal(loaded.predict(groups), clf.predict(groups))

@@ -217,3 +217,31 @@ def test_geometric_encoding(orientation) -> None:
     assert out[1, names.index("pair01_cos")] < -0.5
     twin = clone(enc).fit([kp])  # the frozen regressor survives clone
     np.testing.assert_allclose(twin.transform([kp]), enc.transform([kp]))
+
+
+def test_batched_pose_functions_match_the_single_pose_ones() -> None:
+    from perception.features import group_box, pose_boxes, pose_descriptors_batch
+
+    rng = np.random.default_rng(4)
+    poses = np.stack([person_pose(3.0, y, a, rng=rng) for y, a in ((0.5, 180), (-0.4, 90))])
+    dim = poses.copy()
+    dim[0, :, 2] = 0.1  # nothing at medium or better: the box falls back to scored keypoints
+    dim[1, :5] = np.nan
+    for kp in (poses, dim):
+        np.testing.assert_array_equal(
+            pose_descriptors_batch(kp), np.stack([pose_descriptors(p) for p in kp])
+        )
+        np.testing.assert_array_equal(pose_boxes(kp), np.stack([group_box(p) for p in kp]))
+
+
+def test_known_view_yaws_give_the_regressors_encoding(orientation) -> None:
+    kp = formation_poses("L-shaped")
+    enc = PoseFeatures(encoding="geometric", orientation=orientation).fit([kp])
+    view_yaw = orientation.predict(kp)
+    np.testing.assert_array_equal(
+        enc.transform([Group(kp, view_yaw=view_yaw)]), enc.transform([Group(kp)])
+    )
+    with pytest.raises(ValueError, match="view yaws"):
+        Group(kp, view_yaw=view_yaw[:1])
+    # with_formations keeps them
+    assert with_formations([Group(kp, view_yaw=view_yaw)], ["L-shaped"])[0].view_yaw is not None

@@ -100,3 +100,19 @@ def test_same_frame_same_estimate():
     b = perceiver.perceive(frame, np.random.default_rng(1))
     assert [p.position.tolist() for p in a.people] == [p.position.tolist() for p in b.people]
     assert a.target == b.target
+
+
+def test_positions_at_once_are_the_pose_by_pose_ones():
+    env, frame = rendered(2, formations=["triangle"])
+    perceiver = Perceiver(frame.intrinsics, CameraMount.from_camera_config(env.config["camera"]))
+    assert perceiver.projector.orientation is not None  # the shipped regressor
+    poses = perceiver.detector.detect(frame, np.random.default_rng(0)).poses
+    assert len(poses) >= 2
+    for depth in (frame.depth, None):
+        batch = perceiver.projector.estimate_all(poses, depth)
+        one = [perceiver.projector.estimate(p, depth, learned=False, facing=False) for p in poses]
+        one = [e for e in one if e]
+        assert [e.source for e in batch] == [e.source for e in one]
+        for a, b in zip(batch, one, strict=True):
+            np.testing.assert_array_equal(a.position, b.position)
+            assert a.confidence == b.confidence and a.view_yaw is not None
