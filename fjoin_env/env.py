@@ -20,6 +20,8 @@ from fjoin_env.scene import Scene, build_scene
 
 OBSERVATIONS = ("oracle", "ego")
 APPROACH_WINDOW = 1.0  # [m] of path over which the approach direction is measured
+# The named reward terms, in the order info["rewards"] lists them.
+REWARD_TERMS = ("progress", "success", "collision", "ospace_intrusion", "personal_space", "time")
 
 
 class JoinEnv(gym.Env):
@@ -116,6 +118,7 @@ class JoinEnv(gym.Env):
         self.dt = float(cfg["physics"]["dt"])
         self.substeps = int(cfg["physics"]["substeps"])
         self.rw = {k: float(v) for k, v in cfg["rewards"].items()}
+        self.reward_weights = tuple(self.rw[k] for k in REWARD_TERMS)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         self.camera = None
         if observation == "oracle":
@@ -226,17 +229,29 @@ class JoinEnv(gym.Env):
     ) -> list[tuple[float, float]]:
         """Closest point of every obstacle's footprint to ``(x, y)`` (world frame)."""
         points = []
+        hypot = math.hypot
+        # Clamps written as comparisons: cheaper than min()/max() calls, and the same values.
         for shape in self.obstacle_shapes if shapes is None else shapes:
             if shape[0] == 0.0:
                 _, cx, cy, r = shape
                 dx, dy = x - cx, y - cy
-                n = max(math.hypot(dx, dy), 1e-9)
+                n = hypot(dx, dy)
+                if n < 1e-9:
+                    n = 1e-9
                 points.append((cx + dx * r / n, cy + dy * r / n))
             else:
                 _, cx, cy, hl, hw, c, s = shape
                 dx, dy = x - cx, y - cy
-                lx = min(max(dx * c + dy * s, -hl), hl)
-                ly = min(max(-dx * s + dy * c, -hw), hw)
+                lx = dx * c + dy * s
+                if lx > hl:
+                    lx = hl
+                elif lx < -hl:
+                    lx = -hl
+                ly = -dx * s + dy * c
+                if ly > hw:
+                    ly = hw
+                elif ly < -hw:
+                    ly = -hw
                 points.append((cx + lx * c - ly * s, cy + lx * s + ly * c))
         return points
 
@@ -244,32 +259,47 @@ class JoinEnv(gym.Env):
         if self.scene is None:
             raise RuntimeError("call reset() before step()")
         forward, turn = self._check_action(action)
-        v_target, w_target = self.drive.command(forward, turn)
-        v, w = self.drive.step(v_target, w_target, self.dt)
-        self.world.contacts.clear()
-        self.world.drive(v, w, self.dt, self.substeps)
-        self.pose = self.world.robot_pose()
-        self.time_s += self.dt
+        drive, world, dt = self.drive, self.world, self.dt
+        v, w = drive.step(*drive.command(forward, turn), dt)
+        world.contacts.clear()
+        world.drive(v, w, dt, self.substeps)
+        self.pose = x, y, _ = world.robot_pose()
+        self.time_s += dt
         self.steps += 1
         # Walkers turn back at the walls by themselves; they steer round the clutter.
-        moved = self.crowd.step(
-            self.dt, self.pose[0], self.pose[1], self.nearest_spot, self.clutter_points
-        )
+        moved = self.crowd.step(dt, x, y, self.nearest_spot, self.clutter_points)
         if moved:
-            self.world.move_people(self.scene, moved)
+            world.move_people(self.scene, moved)
         self._extend_trail()
         self._update_geometry()
         rewards = self._reward_terms()
-        rw = self.rw
-        reward = sum([rw[k] * v for k, v in rewards.items()])
+        # The weighted sum term by term, in the terms' order (as sum() over the dict adds).
+        w_progress, w_success, w_collision, w_ospace, w_personal, w_time = self.reward_weights
+        reward = (
+            w_progress * rewards["progress"]
+            + w_success * rewards["success"]
+            + w_collision * rewards["collision"]
+            + w_ospace * rewards["ospace_intrusion"]
+            + w_personal * rewards["personal_space"]
+            + w_time * rewards["time"]
+        )
         terminated = self.succeeded or self.collided
-        return self._observe(), float(reward), terminated, False, self._info(rewards)
+        return self._observe(), reward, terminated, False, self._info(rewards)
 
     def _check_action(self, action: Any) -> tuple[float, float]:
         if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
-            forward, turn = float(action[0]), float(action[1])
+            forward, turn = action.tolist()
             if math.isfinite(forward) and math.isfinite(turn):
-                return min(1.0, max(-1.0, forward)), min(1.0, max(-1.0, turn))
+                # Clipped into [-1, 1] by comparisons: the common case, kept cheap.
+                if forward > 1.0:
+                    forward = 1.0
+                elif forward < -1.0:
+                    forward = -1.0
+                if turn > 1.0:
+                    turn = 1.0
+                elif turn < -1.0:
+                    turn = -1.0
+                return forward, turn
         try:
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError):
@@ -281,10 +311,11 @@ class JoinEnv(gym.Env):
         return min(1.0, max(-1.0, float(a[0]))), min(1.0, max(-1.0, float(a[1])))
 
     def _extend_trail(self) -> None:
-        x, y = self.pose[0], self.pose[1]
-        px, py = self.trail_xy[-1]
+        x, y, _ = self.pose
+        trail_xy = self.trail_xy
+        px, py = trail_xy[-1]
         self.trail_len.append(self.trail_len[-1] + math.hypot(x - px, y - py))
-        self.trail_xy.append((x, y))
+        trail_xy.append((x, y))
 
     # -- geometry and rewards --------------------------------------------------------------------
     def _cache_constants(self) -> None:
@@ -300,38 +331,49 @@ class JoinEnv(gym.Env):
             for r in self.scene.groups
         ]
         self.target_spots = [tuple(float(v) for v in spot) for spot in g.spots]
-        self.target_center = (float(g.center[0]), float(g.center[1]))
+        self.target_center = cx, cy = (float(g.center[0]), float(g.center[1]))
+        # Each spot's distance to the o-space centre, for the stopping-distance error.
+        self.spot_radii = [math.hypot(sx - cx, sy - cy) for sx, sy, _ in self.target_spots]
+        self.target_formation = g.formation
+        self.target_join_yaw = float(g.join_yaw)
+        self.target_radius = g.radius
 
     def _update_geometry(self) -> None:
         """Derive, once per step, everything observations, rewards and info need."""
-        scene = self.scene
         x, y, yaw = self.pose
-        g = scene.target
+        hypot = math.hypot
         best = math.inf
         for k, (sx, sy, _) in enumerate(self.target_spots):
-            d = math.hypot(sx - x, sy - y)
+            d = hypot(sx - x, sy - y)
             if d < best:
                 best, nearest = d, k
-        self.nearest_spot = g.spots[nearest]
+        self.nearest = nearest
+        # (x [m], y [m], heading [rad]) of the nearest joining spot of the target group.
+        self.nearest_spot = spot = self.target_spots[nearest]
         self.spot_distance = best
-        self.heading_error = abs(wrap_angle(yaw - self.target_spots[nearest][2]))
+        self.heading_error = abs(wrap_angle(yaw - spot[2]))
         cx, cy = self.target_center
-        self.center_distance = math.hypot(x - cx, y - cy)
-        self.view_angle = viewing_angle(g.formation, self.target_center, g.join_yaw, (x, y))
-        self.view_bin = viewing_bin(g.formation, self.view_angle)
-        rel = scene.positions - (x, y)
-        dist = np.sqrt(np.einsum("ij,ij->i", rel, rel))
+        self.center_distance = hypot(x - cx, y - cy)
+        kind = self.target_formation
+        self.view_angle = viewing_angle(kind, self.target_center, self.target_join_yaw, (x, y))
+        self.view_bin = viewing_bin(kind, self.view_angle)
+        # People relative to the robot as plain floats: for a dozen people a list comprehension
+        # beats numpy's per-call cost, and the observation reads them as floats anyway.
+        rel = [(px - x, py - y) for px, py in self.scene.positions.tolist()]
+        dist = [math.sqrt(dx * dx + dy * dy) for dx, dy in rel]
         self.rel_people = rel
         self.people_distance = dist
         self.n_personal = 0
-        if scene.n_people:
-            nearest_person = float(dist.min())
-            self.min_people_distance = min(self.min_people_distance, nearest_person)
-            if nearest_person < self.personal_limit:
-                self.n_personal = int(np.count_nonzero(dist < self.personal_limit))
+        if dist:
+            nearest_person = min(dist)
+            if nearest_person < self.min_people_distance:
+                self.min_people_distance = nearest_person
+            limit = self.personal_limit
+            if nearest_person < limit:
+                self.n_personal = sum(d < limit for d in dist)
         self.in_ospace = False
         for rx, ry, inner in self.rings:
-            if math.hypot(x - rx, y - ry) < inner:
+            if hypot(x - rx, y - ry) < inner:
                 self.in_ospace = True
                 break
         self.collided = bool(self.world.contacts)
@@ -345,13 +387,15 @@ class JoinEnv(gym.Env):
             self.succeeded = math.hypot(vx, vy) <= self.tol_speed and abs(w) <= 0.1
 
     def _zero_rewards(self) -> dict[str, float]:
-        return dict.fromkeys(self.rw, 0.0)
+        return dict.fromkeys(REWARD_TERMS, 0.0)
 
     def _reward_terms(self) -> dict[str, float]:
         progress = self.prev_spot_distance - self.spot_distance
         self.prev_spot_distance = self.spot_distance
-        self.ospace_steps += int(self.in_ospace)
-        self.personal_steps += int(self.n_personal > 0)
+        if self.in_ospace:
+            self.ospace_steps += 1
+        if self.n_personal:
+            self.personal_steps += 1
         return {
             "progress": progress,
             "success": float(self.succeeded),
@@ -369,29 +413,29 @@ class JoinEnv(gym.Env):
 
     def oracle_vector(self) -> np.ndarray:
         """The ground-truth vector observation (layout in ``fjoin_env.observation``)."""
-        scene = self.scene
         x, y, yaw = self.pose
         c, s = math.cos(yaw), math.sin(yaw)
-        g = scene.target
-        sx, sy = self.nearest_spot[0] - x, self.nearest_spot[1] - y
+        spot_x, spot_y, spot_yaw = self.nearest_spot
+        sx, sy = spot_x - x, spot_y - y
         cx, cy = self.target_center[0] - x, self.target_center[1] - y
         group = O.GroupEstimate(
             spot=(sx * c + sy * s, -sx * s + sy * c),
-            spot_heading=wrap_angle(float(self.nearest_spot[2]) - yaw),
+            spot_heading=wrap_angle(spot_yaw - yaw),
             center=(cx * c + cy * s, -cx * s + cy * c),
-            radius=g.radius,
-            formation=g.formation,
+            radius=self.target_radius,
+            formation=self.target_formation,
             view_bin=self.view_bin,
             view_angle=self.view_angle,
             confidence=1.0,
         )
         people = []
-        if scene.n_people:
-            rel = self.rel_people.tolist()
-            body = scene.body_yaw.tolist()
+        dist = self.people_distance
+        if dist:
+            rel = self.rel_people
+            body = self.scene.body_yaw.tolist()
             member = self.in_target_list
-            dist = self.people_distance.tolist()
-            for i in sorted(range(len(dist)), key=dist.__getitem__)[: O.N_PEOPLE]:
+            order = sorted(range(len(dist)), key=dist.__getitem__)
+            for i in order[: O.N_PEOPLE]:
                 dx, dy = rel[i]
                 people.append((dx * c + dy * s, -dx * s + dy * c, body[i] - yaw, member[i]))
         points = []
@@ -438,18 +482,14 @@ class JoinEnv(gym.Env):
         if math.hypot(x1 - x0, y1 - y0) < 1e-6:
             return float("nan")
         travel = math.atan2(y1 - y0, x1 - x0)
-        return abs(math.degrees(wrap_angle(travel - float(self.nearest_spot[2]))))
+        return abs(math.degrees(wrap_angle(travel - self.nearest_spot[2])))
 
     def _info(self, rewards: dict[str, float]) -> dict[str, Any]:
-        g = self.scene.target
-        spot_radius = math.hypot(
-            self.nearest_spot[0] - g.center[0], self.nearest_spot[1] - g.center[1]
-        )
         info = {
             "success": self.succeeded,
             "collision": self.collided,
             "stopping_distance": self.center_distance,
-            "stopping_distance_error": abs(self.center_distance - spot_radius),
+            "stopping_distance_error": abs(self.center_distance - self.spot_radii[self.nearest]),
             "final_position_error": self.spot_distance,
             "heading_error_deg": math.degrees(self.heading_error),
             "approach_angle_deg": self.approach_angle_deg(),
@@ -458,7 +498,7 @@ class JoinEnv(gym.Env):
             "personal_space_violations": self.personal_steps,
             "path_length": self.trail_len[-1],
             "time_s": self.time_s,
-            "formation": g.formation,
+            "formation": self.target_formation,
             "viewing_angle_deg": self.view_angle,
             "viewing_angle_bin": self.view_bin,
             "target_group": self.scene.target_group,

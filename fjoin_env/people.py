@@ -23,6 +23,8 @@ import numpy as np
 from fjoin_env.geometry import wrap_angles
 from fjoin_env.scene import WALKER, Scene
 
+PUSH_RANGE = 1.2  # [m] walkers feel people and clutter this close
+
 
 @dataclass
 class Crowd:
@@ -46,15 +48,40 @@ class Crowd:
         for g in range(len(s.groups)):
             self._new_speaker(g)
         self.walkers = np.array([i for i, r in enumerate(s.roles) if r == WALKER], dtype=int)
+        self.walker_list = self.walkers.tolist()
         self.walker_speed = np.hypot(s.velocities[:, 0], s.velocities[:, 1]).tolist()
         cfg = self.config["people"]
         self.max_head = float(cfg["max_head_offset"])
         self.head_rate = float(cfg["head_turn_rate"])
         self.change_rate = float(cfg["speaker_change_rate"])
-        self.n_alone = int(np.count_nonzero(self.look_at < 0))
+        self.walk_margin = float(cfg["radius"]) + 0.15  # [m] walkers keep off the walls
+        accommodation = self.config["accommodation"]
+        self.accommodate = bool(accommodation["enabled"])
+        self.onset = float(accommodation["onset_distance"])
+        # Who talks never changes (new speakers come from the same groups): people alone and
+        # members of one-person groups look at nobody.
+        self.alone = self.look_at < 0
+        self.n_alone = int(np.count_nonzero(self.alone))
+        self.talking = (~self.alone).tolist()
+        self.n_people = s.n_people
+        self.group_indices = list(range(len(s.groups)))
+        # Clutter a walker can feel, as (x, y, squared reach): the push acts within 1.2 m of a
+        # footprint, so clutter farther than 1.2 m plus its radius (and 1 cm to spare for
+        # rounding) from a walker cannot push, and its closest point need not be computed.
+        self.clutter_reach = [
+            (float(o.center[0]), float(o.center[1]), (PUSH_RANGE + o.radius + 0.01) ** 2)
+            for o in s.obstacles
+            if o.kind != "wall"
+        ]
         self.shifted = False
+        self._beside_cache: dict[tuple[float, float], list] = {}
+        center = s.target.center if s.groups else (math.nan, math.nan)
+        self.target_center = (float(center[0]), float(center[1]))
+        self._p_change_dt = math.nan
         # Start with heads already turned, as people mid-conversation are.
-        s.head_offset[:] = self._head_targets()
+        s.head_offset[:] = self.targets = self._head_targets()
+        self.stale_targets = True  # the first step looks again, as after any change
+        self.heads_settled = False
 
     def _new_speaker(self, g: int) -> None:
         members = self.scene.groups[g].members
@@ -83,29 +110,44 @@ class Crowd:
         spot: np.ndarray | None,
         obstacle_points: Callable[[float, float], list[tuple[float, float]]],
     ) -> list[int]:
-        """Advance everyone by ``dt`` [s]; return the indices of people who moved."""
-        s = self.scene
-        if s.n_people == 0:
+        """Advance everyone by ``dt`` [s]; return the indices of people who moved.
+
+        ``spot``: the joining spot the robot heads for (x, y [m], ...), or ``None``;
+        ``obstacle_points(x, y)``: the closest point of each piece of the scene's clutter (its
+        non-wall obstacles, in scene order) to ``(x, y)``.
+        """
+        if not self.n_people:
             return []
-        p_change = 1.0 - math.exp(-self.change_rate * dt)
-        for g in range(len(s.groups)):
-            if self.rng.random() < p_change:
+        s = self.scene
+        if dt != self._p_change_dt:
+            self._p_change_dt = dt
+            self._p_change = 1.0 - math.exp(-self.change_rate * dt)
+        p_change, rng = self._p_change, self.rng
+        for g in self.group_indices:
+            if rng.random() < p_change:
                 self._new_speaker(g)
-        if self.n_alone and self.rng.random() < 0.05:
-            alone = self.look_at < 0
-            self.idle_target[alone] = self.rng.uniform(-self.max_head, self.max_head, self.n_alone)
+        if self.n_alone and rng.random() < 0.05:
+            self.idle_target[self.alone] = rng.uniform(-self.max_head, self.max_head, self.n_alone)
             self.stale_targets = True
         if self.stale_targets:
             self.targets = self._head_targets()
             self.stale_targets = False
-        limit = self.head_rate * dt
-        s.head_offset += np.minimum(np.maximum(self.targets - s.head_offset, -limit), limit)
-        moved = self._walk(dt, robot_x, robot_y, obstacle_points) if self.walkers.size else []
-        if spot is not None and self.config["accommodation"]["enabled"]:
+            self.heads_settled = False
+        if not self.heads_settled:
+            limit = self.head_rate * dt
+            turn = self.targets - s.head_offset
+            np.maximum(turn, -limit, out=turn)
+            np.minimum(turn, limit, out=turn)
+            s.head_offset += turn
+            # Every head on its target: nothing turns until the targets change.
+            self.heads_settled = not np.count_nonzero(turn)
+        moved = self._walk(dt, robot_x, robot_y, obstacle_points) if self.walker_list else []
+        if spot is not None and self.accommodate:
             moved += self._accommodate(dt, robot_x, robot_y, spot)
         # Someone in a conversation moved: the heads that follow them need new targets.
         if moved and not self.stale_targets:
-            self.stale_targets = any(self.look_at[i] >= 0 for i in moved)
+            talking = self.talking
+            self.stale_targets = any(talking[i] for i in moved)
         return moved
 
     def _walk(
@@ -117,27 +159,35 @@ class Crowd:
     ) -> list[int]:
         s = self.scene
         w, h = s.room_size
-        margin = float(self.config["people"]["radius"]) + 0.15
-        everyone = s.positions.tolist()
-        for i in self.walkers.tolist():
+        margin = self.walk_margin
+        positions, velocities, body_yaw = s.positions, s.velocities, s.body_yaw
+        everyone = positions.tolist()
+        push_people, push_robot = 1.5 * dt, 6.0 * dt  # [m/s per m^-1] social-force gains
+        push_range2 = PUSH_RANGE * PUSH_RANGE
+        for i in self.walker_list:
             x, y = everyone[i]
-            vx, vy = s.velocities[i].tolist()
-            others = everyone[:i] + everyone[i + 1 :]
-            others += obstacle_points(x, y)
+            vx, vy = velocities[i].tolist()
+            # Everyone else in index order, then the clutter (the order sums the pushes in).
+            others = everyone[:i]
+            others += everyone[i + 1 :]
+            for cx, cy, reach2 in self.clutter_reach:
+                if (x - cx) * (x - cx) + (y - cy) * (y - cy) < reach2:
+                    others += obstacle_points(x, y)
+                    break
             for ox, oy in others:
                 dx, dy = x - ox, y - oy
                 d2 = dx * dx + dy * dy
-                if 1e-12 < d2 < 1.44:
+                if 1e-12 < d2 < push_range2:
                     # Social-force-like push away from whoever is within 1.2 m, stronger when
                     # closer.
-                    vx += 1.5 * dt * dx / d2
-                    vy += 1.5 * dt * dy / d2
+                    vx += push_people * dx / d2
+                    vy += push_people * dy / d2
             # People give a moving robot a wide berth: a stronger, longer-range push.
             dx, dy = x - robot_x, y - robot_y
             d2 = dx * dx + dy * dy
             if 1e-12 < d2 < 4.0:
-                vx += 6.0 * dt * dx / d2
-                vy += 6.0 * dt * dy / d2
+                vx += push_robot * dx / d2
+                vy += push_robot * dy / d2
             if (x < margin + 0.3 and vx < 0) or (x > w - margin - 0.3 and vx > 0):
                 vx = -vx
             if (y < margin + 0.3 and vy < 0) or (y > h - margin - 0.3 and vy > 0):
@@ -146,46 +196,59 @@ class Crowd:
             if speed > 1e-9:
                 scale = self.walker_speed[i] / speed
                 vx, vy = vx * scale, vy * scale
-            s.velocities[i] = (vx, vy)
-            s.positions[i] = (
+            velocities[i] = vx, vy
+            positions[i] = (
                 min(max(x + vx * dt, margin), w - margin),
                 min(max(y + vy * dt, margin), h - margin),
             )
-            s.body_yaw[i] = math.atan2(vy, vx)
-        return [int(i) for i in self.walkers]
+            body_yaw[i] = math.atan2(vy, vx)
+        return self.walker_list.copy()
 
     def _accommodate(
         self, dt: float, robot_x: float, robot_y: float, spot: np.ndarray
     ) -> list[int]:
-        cfg = self.config["accommodation"]
-        onset = float(cfg["onset_distance"])
+        onset = self.onset
         distance = math.hypot(robot_x - spot[0], robot_y - spot[1])
         if distance >= onset and not self.shifted:
             return []
+        cfg = self.config["accommodation"]
         s = self.scene
-        g = s.target
-        closeness = 1.0 - min(1.0, distance / onset)
-        members = g.members
-        d_spot = np.hypot(*(self.home[members] - spot[:2]).T)
-        beside = members[np.argsort(d_spot)[:2]]
+        cx, cy = self.target_center
+        shift = float(cfg["max_shift"]) * (1.0 - min(1.0, distance / onset))  # [m]
+        limit = float(cfg["speed"]) * dt  # [m] this step
+        positions, body_yaw = s.positions, s.body_yaw
         moved = []
         self.shifted = False
-        for i in beside:
-            away = self.home[i] - spot[:2]
-            away = away / max(1e-9, float(np.hypot(*away)))
-            goal = self.home[i] + float(cfg["max_shift"]) * closeness * away
-            step = goal - s.positions[i]
-            dist = float(np.hypot(*step))
-            self.shifted |= bool(np.any(s.positions[i] != self.home[i])) or dist > 1e-4
+        for i, hx, hy, ax, ay in self._beside(spot):
+            px, py = positions[i].tolist()
+            step_x, step_y = hx + shift * ax - px, hy + shift * ay - py
+            # numpy's hypot (the C library's), not math.hypot: they differ in the last bit.
+            dist = float(np.hypot(step_x, step_y))
+            self.shifted |= px != hx or py != hy or dist > 1e-4
             if dist < 1e-4:
                 continue
-            limit = float(cfg["speed"]) * dt
             if dist > limit:
-                step = step * (limit / dist)
-            before = g.center - s.positions[i]
-            s.positions[i] = s.positions[i] + step
-            after = g.center - s.positions[i]
+                scale = limit / dist
+                step_x, step_y = step_x * scale, step_y * scale
+            x, y = px + step_x, py + step_y
+            positions[i] = x, y
             # Keep facing the o-space: turn by as much as the direction to its centre turned.
-            s.body_yaw[i] += math.atan2(after[1], after[0]) - math.atan2(before[1], before[0])
-            moved.append(int(i))
+            body_yaw[i] += math.atan2(cy - y, cx - x) - math.atan2(cy - py, cx - px)
+            moved.append(i)
         return moved
+
+    def _beside(self, spot: np.ndarray) -> list[tuple[int, float, float, float, float]]:
+        """The two members nearest ``spot`` when at home: index, home x, y, unit vector away."""
+        key = (float(spot[0]), float(spot[1]))
+        beside = self._beside_cache.get(key)
+        if beside is None:
+            members = self.scene.target.members
+            d_spot = np.hypot(*(self.home[members] - key).T)
+            beside = []
+            for i in members[np.argsort(d_spot)[:2]].tolist():
+                away = self.home[i] - key
+                away = away / max(1e-9, float(np.hypot(*away)))
+                hx, hy = self.home[i].tolist()
+                beside.append((i, hx, hy, float(away[0]), float(away[1])))
+            self._beside_cache[key] = beside
+        return beside

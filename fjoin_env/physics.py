@@ -8,6 +8,11 @@ between the robot and anything is reported through pymunk's collision handlers.
 
 :class:`DiffDrive` holds the robot's speed commands and applies its acceleration limits; it is
 pure and tested without a world.
+
+The per-step calls (``drive``, ``move_people``, ``robot_pose``) talk to Chipmunk through
+pymunk's own cffi bindings (``pymunk._chipmunk.lib``, the functions pymunk's properties call):
+the properties' Python layers (an ``assert`` and a typing ``__setattr__`` on every set) cost
+more than the physics itself at two sub-steps per env step. Same calls, same numbers.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import pymunk
+from pymunk._chipmunk import lib as _cp
 
 from fjoin_env.scene import Obstacle, Scene
 
@@ -48,8 +54,19 @@ class DiffDrive:
         """Move the speeds toward the targets within the acceleration limits over ``dt``."""
         dv = self.max_accel * dt
         dw = self.max_angular_accel * dt
-        self.v += min(max(v_target - self.v, -dv), dv)
-        self.w += min(max(w_target - self.w, -dw), dw)
+        # Clamps as comparisons: cheaper than min()/max() calls in the step loop.
+        accel = v_target - self.v
+        if accel > dv:
+            accel = dv
+        elif accel < -dv:
+            accel = -dv
+        turn = w_target - self.w
+        if turn > dw:
+            turn = dw
+        elif turn < -dw:
+            turn = -dw
+        self.v += accel
+        self.w += turn
         return self.v, self.w
 
     def reset(self) -> None:
@@ -110,28 +127,38 @@ class World:
             CollisionType.ROBOT, CollisionType.OBSTACLE, begin=touched("obstacle")
         )
 
+        # Chipmunk handles for the per-step calls (see the module docstring).
+        self._robot_cp = self.robot._body
+        self._control_cp = self.control._body
+        self._people_cp = [body._body for body in self.people]
+        self._space_cp = self.space._space
+        # pymunk's Space.step checks new dynamic bodies' mass once; do it through the wrapper
+        # before the loop calls Chipmunk directly.
+        self.space.step(0.0)
+
     def drive(self, v: float, w: float, dt: float, substeps: int) -> None:
         """Drive the robot at forward speed ``v`` [m/s] and turn rate ``w`` [rad/s] for ``dt``."""
         h = dt / substeps
-        robot, control, space = self.robot, self.control, self.space
-        a = robot.angle
-        control.angular_velocity = w
+        robot, control, space = self._robot_cp, self._control_cp, self._space_cp
+        get_angle, cos, sin = _cp.cpBodyGetAngle, math.cos, math.sin
+        a = get_angle(robot)
+        _cp.cpBodySetAngularVelocity(control, w)
         half_turn = 0.5 * w * h
         for _ in range(substeps):
             # Along the chord of this sub-step's arc, as a wheel pair rolls.
-            control.velocity = (v * math.cos(a + half_turn), v * math.sin(a + half_turn))
-            space.step(h)
-            a = robot.angle
+            _cp.cpBodySetVelocity(control, (v * cos(a + half_turn), v * sin(a + half_turn)))
+            _cp.cpSpaceStep(space, h)
+            a = get_angle(robot)
 
     def move_people(self, scene: Scene, indices: list[int]) -> None:
         """Copy the scene's positions of the given people into their bodies."""
+        positions, bodies, set_position = scene.positions, self._people_cp, _cp.cpBodySetPosition
         for i in indices:
-            x, y = scene.positions[i]
-            self.people[i].position = (float(x), float(y))
+            set_position(bodies[i], positions[i].tolist())
 
     def robot_pose(self) -> tuple[float, float, float]:
-        p = self.robot.position
-        return p.x, p.y, self.robot.angle
+        p = _cp.cpBodyGetPosition(self._robot_cp)
+        return p.x, p.y, _cp.cpBodyGetAngle(self._robot_cp)
 
     def robot_velocity(self) -> tuple[float, float, float]:
         """World velocity [m/s] and turn rate [rad/s]."""

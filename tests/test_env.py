@@ -260,3 +260,57 @@ def test_accommodation_opens_the_circle():
     assert 0.05 < moved.max() <= env.config["accommodation"]["max_shift"] + 1e-9
     spot = scene.target.spots[0][:2]
     assert (np.hypot(*(env.scene.positions - spot).T) >= np.hypot(*(before - spot).T) - 1e-9).all()
+
+
+def walkers_among_clutter(seed: int) -> JoinEnv:
+    env = JoinEnv(
+        config={
+            "scene": {"outliers": [3, 3], "outlier_kinds": ["walker"], "clutter": [3, 3]},
+            "room": {"size": [8.0, 8.0]},
+        }
+    )
+    env.reset(seed=seed)
+    return env
+
+
+def test_walkers_skip_only_clutter_out_of_reach():
+    # Walkers compute clutter pushes only near some clutter; with every piece "in reach" they
+    # must walk exactly the same paths (the skipped pieces could not have pushed).
+    for seed in range(3):
+        pruned, full = walkers_among_clutter(seed), walkers_among_clutter(seed)
+        full.crowd.clutter_reach = [(x, y, math.inf) for x, y, _ in full.crowd.clutter_reach]
+        near = 0
+        for _ in range(150):
+            action = np.array([0.3, 0.5], dtype=np.float32)
+            pruned.step(action)
+            full.step(action)
+            np.testing.assert_array_equal(pruned.scene.positions, full.scene.positions)
+            np.testing.assert_array_equal(pruned.scene.velocities, full.scene.velocities)
+            for i in pruned.crowd.walker_list:
+                points = pruned.clutter_points(*pruned.scene.positions[i])
+                near += any(math.dist(p, pruned.scene.positions[i]) < 1.2 for p in points)
+        assert pruned.crowd.walker_list
+    assert near > 0  # some walker did pass close to clutter
+
+
+def test_heads_settle_on_their_targets_and_turn_again_for_a_new_speaker():
+    env = JoinEnv(
+        config={
+            "scene": {"formations": ["circle"], "outliers": [0, 0]},
+            "people": {"speaker_change_rate": 0.0},
+        }
+    )
+    env.reset(seed=3)
+    crowd = env.crowd
+    for _ in range(30):  # heads turn at most 1.5 rad/s: settled well within 3 s
+        env.step(np.zeros(2, dtype=np.float32))
+    assert crowd.heads_settled
+    np.testing.assert_array_equal(env.scene.head_offset, crowd._head_targets())
+    before = env.scene.head_offset.copy()
+    while np.array_equal(crowd._head_targets(), before):
+        crowd._new_speaker(0)  # someone else speaks: some heads must turn
+    env.step(np.zeros(2, dtype=np.float32))
+    assert not np.array_equal(env.scene.head_offset, before)
+    for _ in range(30):
+        env.step(np.zeros(2, dtype=np.float32))
+    np.testing.assert_array_equal(env.scene.head_offset, crowd._head_targets())
