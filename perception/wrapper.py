@@ -43,12 +43,14 @@ from fjoin_env.formations import (
 )
 from perception.ground import CameraMount
 from perception.groups import GroupParams, detect
+from perception.ospace import ospace_center
 from perception.perceiver import Perceiver, SceneEstimate
 
 OBSTACLE_STRIDE = 8  # [px] depth sub-sampling for obstacle points
 OBSTACLE_MIN_HEIGHT = 0.12  # [m] above the floor
 OBSTACLE_MAX_HEIGHT = 2.2  # [m]
 OBSTACLE_CELL = 0.2  # [m] obstacle points are kept one per cell of this size
+BODY_OF_TRACK = 0.7  # [m] a person's pixels this close to a track are that track's body (arms too)
 CONFIRM_SEEN = 3  # a track counts once seen in this many frames (ghost detections do not)
 MERGE_DISTANCE = 0.35  # [m] tracks closer than this are merged
 CENTER_BLEND = 0.2  # weight of a new o-space centre estimate in the smoothed one
@@ -56,6 +58,23 @@ SPOT_BLEND = 0.25  # weight of a new joining-spot estimate, far from the spot
 SPOT_LOCK_DISTANCE = 2.0  # [m] closer than this, new estimates move the spot ever less
 SPOT_JUMP = 0.5  # [m] a new estimate this far from the spot is a different place
 SPOT_CONFIRM = 5  # frames in a row a different place must be seen before the spot moves
+
+
+def _instances_of_poses(instances: np.ndarray, poses: list) -> np.ndarray:
+    """Person-mask labels under the confident keypoints of ``poses`` (0, no person, left out)."""
+    h, w = instances.shape
+    labels = []
+    for p in poses:
+        kp = p.keypoints[np.isfinite(p.keypoints).all(axis=1) & (p.keypoints[:, 2] > 0.2)]
+        if not len(kp):
+            continue
+        u = np.clip(kp[:, 0].astype(int), 0, w - 1)
+        v = np.clip(kp[:, 1].astype(int), 0, h - 1)
+        under = instances[v, u]
+        under = under[under > 0]
+        if under.size:
+            labels.append(int(np.bincount(under).argmax()))
+    return np.unique(np.array(labels, dtype=instances.dtype))
 
 
 @dataclass
@@ -189,34 +208,39 @@ class PerceptionObservation(gym.Wrapper):
         self, frame: Any, estimate: SceneEstimate, pose: tuple[float, float, float]
     ) -> None:
         depth = frame.depth[::OBSTACLE_STRIDE, ::OBSTACLE_STRIDE]
+        instances = np.asarray(frame.instances)
         h, w = depth.shape
         vv, uu = np.mgrid[0:h, 0:w]
         uv = np.stack([uu.ravel(), vv.ravel()], 1).astype(float) * OBSTACLE_STRIDE + 0.5
         d = depth.ravel().astype(float)
         keep = d > 0.05
-        # Pixels on a detected person are people, not obstacles.
-        for p in estimate.detections.poses:
-            kp = p.keypoints[np.isfinite(p.keypoints).all(axis=1) & (p.keypoints[:, 2] > 0.2)]
-            if len(kp):
-                lo, hi = kp[:, :2].min(axis=0) - 15, kp[:, :2].max(axis=0) + 15
-                inside = (
-                    (uv[:, 0] >= lo[0])
-                    & (uv[:, 0] <= hi[0])
-                    & (uv[:, 1] >= lo[1])
-                    & (uv[:, 1] <= hi[1])
-                )
-                keep &= ~inside
+        # Pixels of a person perception tracks are that person, not an obstacle: the person
+        # masks say which pixels, the pose's keypoints which mask. A person seen but not
+        # detected stays an obstacle, so nobody is invisible to the map.
+        labels = instances[::OBSTACLE_STRIDE, ::OBSTACLE_STRIDE].ravel()
+        tracked = _instances_of_poses(instances, estimate.detections.poses)
+        if tracked.size:
+            keep &= ~np.isin(labels, tracked)
         points = self.perceiver.projector.with_depth(uv[keep], d[keep])
         tall = (points[:, 2] > OBSTACLE_MIN_HEIGHT) & (points[:, 2] < OBSTACLE_MAX_HEIGHT)
+        on_person = labels[keep][tall] > 0
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
-        for px, py in points[tall, :2]:
-            ox, oy = x + c * px - s * py, y + s * px + c * py
-            self.obstacles[(int(ox // OBSTACLE_CELL), int(oy // OBSTACLE_CELL))] = (
-                ox,
-                oy,
-                self.time_s,
-            )
+        local = points[tall, :2]
+        ox = x + c * local[:, 0] - s * local[:, 1]
+        oy = y + s * local[:, 0] + c * local[:, 1]
+        if self.tracks and on_person.any():
+            # Close up the camera sees a member's body but not enough of it for a pose: a
+            # person's pixels beside a track are that tracked person, not an obstacle.
+            everyone = np.array([t.xy for t in self.tracks])
+            gap = np.hypot(
+                ox[:, None] - everyone[None, :, 0], oy[:, None] - everyone[None, :, 1]
+            ).min(axis=1)
+            mine = ~(on_person & (gap < BODY_OF_TRACK))
+            ox, oy = ox[mine], oy[mine]
+        cells = np.floor(np.stack([ox, oy], 1) / OBSTACLE_CELL).astype(int)
+        for (i, j), px, py in zip(cells.tolist(), ox.tolist(), oy.tolist()):
+            self.obstacles[(i, j)] = (px, py, self.time_s)
         old = [k for k, v in self.obstacles.items() if self.time_s - v[2] > self.obstacle_memory_s]
         for k in old:
             del self.obstacles[k]
@@ -245,7 +269,7 @@ class PerceptionObservation(gym.Wrapper):
             k = min(candidates, key=lambda i: float(np.hypot(*(found.groups[i].center - origin))))
         g = found.groups[k]
         members = [int(m) for m in g.members]
-        center = np.asarray(g.center, dtype=float)
+        center = ospace_center(xy[members], yaw[members], np.asarray(g.center, dtype=float))
         if self.target_center is not None and np.hypot(*(center - self.target_center)) < 1.0:
             # One frame's centre is noisy (it rests on estimated orientations): smooth it, and
             # the more, the closer the robot is to its spot (it sees less of the group there).

@@ -1,0 +1,93 @@
+"""Where a group's o-space is, from where its members stand and which way they face.
+
+A vote detector (:mod:`perception.groups`) puts the o-space centre where the members'
+forward votes meet; that is what finds groups, but one vote per person at a fixed stride
+misplaces the centre by 0.1-0.3 m, and a joining spot beside the centre inherits the error
+doubled. Once the members are known, their positions (accurate to a few centimetres from
+depth) say more than their estimated orientations:
+
+* **Three or more members** stand on the p-space ring round the o-space (Kendon): the centre
+  is the centre of the circle through them (algebraic least-squares fit), kept when the
+  members face it.
+* **Two members** are told apart by the angle between their facings
+  (:func:`fjoin_env.formations.recognise`): face to face, the centre is between them;
+  at right angles (L-shaped), it closes the square: on their bisector, half their distance
+  from their midpoint, on the side they face; side by side, it is the shared space
+  ``SIDE_BY_SIDE_DEPTH`` in front of their midpoint, square to the line through them.
+
+Anything that does not fit (a fit far from the members, members facing away from it) keeps
+the detector's centre, so the estimate is never worse than the votes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fjoin_env.formations import recognise
+
+SIDE_BY_SIDE_DEPTH = 0.55  # [m] shared space in front of a side-by-side pair (they keep 0.45-0.65)
+MAX_RING = 2.5  # [m] a fitted ring wider than this is not a conversation circle
+FACING_LIMIT = math.radians(60.0)  # [rad] members must face the fitted centre within this
+MAX_SHIFT = 0.8  # [m] a geometric centre this far from the votes' is not trusted
+
+
+def ospace_center(xy: np.ndarray, yaw: np.ndarray, votes_center: np.ndarray) -> np.ndarray:
+    """The o-space centre (2,) of a group with members at ``xy`` (n, 2) facing ``yaw`` (n,).
+
+    ``votes_center`` is the detector's estimate; it is returned unchanged when the geometry
+    cannot do better (one member, a degenerate fit, members not facing the fitted centre).
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    yaw = np.asarray(yaw, dtype=float).reshape(-1)
+    votes_center = np.asarray(votes_center, dtype=float).reshape(2)
+    if len(xy) != len(yaw):
+        raise ValueError(f"{len(xy)} positions but {len(yaw)} orientations")
+    if len(xy) < 2 or not (np.isfinite(xy).all() and np.isfinite(yaw).all()):
+        return votes_center
+    center = _pair_center(xy, yaw) if len(xy) == 2 else _ring_center(xy)
+    if center is None or not _faced(xy, yaw, center):
+        return votes_center
+    if math.hypot(*(center - votes_center)) > MAX_SHIFT:
+        return votes_center
+    return center
+
+
+def _pair_center(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    midpoint = xy.mean(axis=0)
+    facing = np.array([np.cos(yaw).sum(), np.sin(yaw).sum()])
+    kind = recognise(xy, yaw, midpoint)
+    if kind == "face-to-face":
+        return midpoint
+    # Side by side and L-shaped, the centre lies off the members' line on the side they face;
+    # the line itself (from positions) gives that direction better than their facings do.
+    between = xy[1] - xy[0]
+    normal = np.array([-between[1], between[0]])
+    normal /= max(1e-9, float(np.hypot(*normal)))
+    if normal @ facing < 0.0:
+        normal = -normal
+    if kind == "side-by-side":
+        return midpoint + SIDE_BY_SIDE_DEPTH * normal
+    # L-shaped: the members and the centre make a right isosceles triangle.
+    return midpoint + 0.5 * float(np.hypot(*between)) * normal
+
+
+def _ring_center(xy: np.ndarray) -> np.ndarray | None:
+    # Kasa's fit: x^2 + y^2 = 2 a x + 2 b y + c, linear in (a, b, c).
+    design = np.column_stack([2.0 * xy, np.ones(len(xy))])
+    target = (xy**2).sum(axis=1)
+    (a, b, c), *_ = np.linalg.lstsq(design, target, rcond=None)
+    radius2 = c + a * a + b * b
+    if not np.isfinite(radius2) or radius2 <= 0.0 or radius2 > MAX_RING**2:
+        return None
+    return np.array([a, b])
+
+
+def _faced(xy: np.ndarray, yaw: np.ndarray, center: np.ndarray) -> bool:
+    rel = center - xy
+    toward = np.arctan2(rel[:, 1], rel[:, 0])
+    off = np.abs(np.angle(np.exp(1j * (toward - yaw))))
+    # Someone standing on the centre faces nowhere in particular: ignore them.
+    near = np.hypot(rel[:, 0], rel[:, 1]) < 0.2
+    return bool(np.all((off <= FACING_LIMIT) | near))
