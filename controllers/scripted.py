@@ -6,7 +6,9 @@ re-plans from the current estimate, so a better view or a shifted group simply c
 plan. What it does, in order of precedence:
 
 1. **Search.** With no group in view it turns toward where the group was last seen (kept by
-   dead reckoning from its own speeds in the controller's state), or in place.
+   dead reckoning from its own speeds in the controller's state), or in place; after a full
+   turn with nothing found (a plant or a person hides the group) it walks about 1.5 m toward
+   the nearest person seen, or ahead, round obstacles, and looks again.
 2. **Go round.** Unless it is already within ``APPROACH_CONE`` of the joining spot's
    direction (seen from the o-space centre), it heads for the *safe circle* (the spot's
    radius plus ``SAFE_MARGIN``) along a tangent and follows it toward the spot's side, the
@@ -44,6 +46,8 @@ DETOUR_STEPS = 120
 ON_SPOT = 0.05  # [m]
 LEAVE_SPOT = 0.15  # [m] an arrived robot drives again once the spot is this far
 ALIGNED = math.radians(3.0)  # [rad]
+EXPLORE_STEPS = 30  # [steps] of walking to a new viewpoint (about 1.5 m)
+EXPLORE_KEEP_AWAY = 2.0  # [m] exploring heads for people farther than this
 CONTROL_DT = 0.1  # [s] the env's step, for dead reckoning
 
 
@@ -53,6 +57,8 @@ class Memory:
 
     center: tuple[float, float] | None = None
     steps_unseen: int = 0
+    search_turned: float = 0.0  # [rad] turned while searching since the last move
+    explore_steps: int = 0  # > 0: moving to a new viewpoint after a fruitless full turn
     steps_stuck: int = 0  # consecutive steps barely moving while not on the spot
     arrived: bool = False  # on the spot: only turning to face the centre now
     side: float = 0.0  # which way round the group it goes: +1 counter-clockwise, -1 clockwise
@@ -102,9 +108,10 @@ class ScriptedJoinController:
     def _act(self, obs: np.ndarray, memory: Memory) -> np.ndarray:
         v, w = float(obs[O.VELOCITY.start]), float(obs[O.VELOCITY.start + 1])
         if obs[O.SPOT_KNOWN] < 0.5:
-            return self._search(memory, v, w)
+            return self._search(memory, obs, v, w)
         memory.center = (float(obs[4]), float(obs[5]))
         memory.steps_unseen = 0
+        memory.search_turned, memory.explore_steps = 0.0, 0
         if memory.detour_steps > 0:
             memory.detour_steps -= 1
         target, final, radial = self.plan(obs, other_way=memory.detour_steps > 0, memory=memory)
@@ -126,8 +133,17 @@ class ScriptedJoinController:
         direction = self._avoid(obs, target, final or radial)
         return self._steer(direction, math.hypot(*target), final, obs)
 
-    def _search(self, memory: Memory, v: float, w: float) -> np.ndarray:
+    def _search(self, memory: Memory, obs: np.ndarray, v: float, w: float) -> np.ndarray:
         memory.steps_unseen += 1
+        if memory.explore_steps > 0:
+            memory.explore_steps -= 1
+            return self._explore(obs)
+        memory.search_turned += abs(w) * CONTROL_DT
+        if memory.search_turned >= 2.0 * math.pi:
+            # A full turn and no group: something in the way hides it. Move, then look again.
+            memory.search_turned, memory.explore_steps = 0.0, EXPLORE_STEPS
+            memory.center = None
+            return self._explore(obs)
         if memory.center is None:
             return np.array([0.0, 0.6], dtype=np.float32)
         # Dead-reckon the last seen centre into the current robot frame.
@@ -140,6 +156,16 @@ class ScriptedJoinController:
         return np.array(
             [0.0, self._turn(bearing) if abs(bearing) > 0.05 else 0.6], dtype=np.float32
         )
+
+    def _explore(self, obs: np.ndarray) -> np.ndarray:
+        """Walk toward the nearest person seen (groups are where people are), else ahead,
+        round obstacles, to a new viewpoint."""
+        people = obs[O.PEOPLE].reshape(O.N_PEOPLE, O.PERSON_FIELDS)
+        far = [(math.hypot(p[0], p[1]), p[0], p[1]) for p in people if p[5] > 0.5]
+        far = [f for f in far if f[0] > EXPLORE_KEEP_AWAY]
+        target = (min(far)[1], min(far)[2]) if far else (1.0, 0.0)
+        direction = self._avoid(obs, target, inbound=False)
+        return self._steer(direction, math.hypot(*target), False, obs)
 
     def plan(
         self, obs: np.ndarray, other_way: bool = False, memory: Memory | None = None

@@ -8,15 +8,15 @@ depth) say more than their estimated orientations:
 
 * **Three or more members** stand on the p-space ring round the o-space (Kendon): the centre
   is the centre of the circle through them (algebraic least-squares fit), kept when the
-  members face it.
+  members face it (all but one: someone seen from behind has the poorest orientation).
 * **Two members** are told apart by the angle between their facings
   (:func:`fjoin_env.formations.recognise`): face to face, the centre is between them;
   at right angles (L-shaped), it closes the square: on their bisector, half their distance
   from their midpoint, on the side they face; side by side, it is the shared space
   ``SIDE_BY_SIDE_DEPTH`` in front of their midpoint, square to the line through them.
 
-Anything that does not fit (a fit far from the members, members facing away from it) keeps
-the detector's centre, so the estimate is never worse than the votes.
+A ring that does not fit (wider than ``MAX_RING``, members facing away from it) or a centre
+far from the votes' keeps the detector's centre.
 """
 
 from __future__ import annotations
@@ -46,9 +46,13 @@ def ospace_center(xy: np.ndarray, yaw: np.ndarray, votes_center: np.ndarray) -> 
         raise ValueError(f"{len(xy)} positions but {len(yaw)} orientations")
     if len(xy) < 2 or not (np.isfinite(xy).all() and np.isfinite(yaw).all()):
         return votes_center
-    center = _pair_center(xy, yaw) if len(xy) == 2 else _ring_center(xy)
-    if center is None or not _faced(xy, yaw, center):
-        return votes_center
+    if len(xy) == 2:
+        # Which of the three pair shapes, and on which side, is all the facings decide.
+        center = _pair_center(xy, yaw)
+    else:
+        center = _ring_center(xy)
+        if center is None or not _faced(xy, yaw, center):
+            return votes_center
     if math.hypot(*(center - votes_center)) > MAX_SHIFT:
         return votes_center
     return center
@@ -88,6 +92,43 @@ def _faced(xy: np.ndarray, yaw: np.ndarray, center: np.ndarray) -> bool:
     rel = center - xy
     toward = np.arctan2(rel[:, 1], rel[:, 0])
     off = np.abs(np.angle(np.exp(1j * (toward - yaw))))
-    # Someone standing on the centre faces nowhere in particular: ignore them.
+    # Someone standing on the centre faces nowhere in particular: ignore them. One member of
+    # a larger group may be seen from behind, where orientation estimates are poorest.
     near = np.hypot(rel[:, 0], rel[:, 1]) < 0.2
-    return bool(np.all((off <= FACING_LIMIT) | near))
+    facing = int(np.count_nonzero((off <= FACING_LIMIT) | near))
+    return facing >= len(xy) - 1
+
+
+RING_FIT_RMS = 0.15  # [m] members of one circle stand this close to a common ring
+ABSORB_FACING = math.radians(45.0)  # [rad] a joiner of the ring must face its centre this well
+
+
+def absorb(
+    xy: np.ndarray, yaw: np.ndarray, members: list[int], others: list[list[int]]
+) -> list[int]:
+    """``members`` grown by those ``others`` (groups or single people, lists of indices into
+    ``xy``) that stand on one ring with them and face its centre.
+
+    The vote detector splits a wide circle seen from one side (the far members' votes miss
+    the near ones'); a ring fit over the union, with everyone facing its centre, joins the
+    pieces again. Someone near the group facing away never joins.
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    yaw = np.asarray(yaw, dtype=float).reshape(-1)
+    grown = list(members)
+    for part in others:
+        union = grown + [m for m in part if m not in grown]
+        if len(union) < 3 or len(union) == len(grown):
+            continue
+        center = _ring_center(xy[union])
+        if center is None:
+            continue
+        rel = xy[union] - center
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        if float(np.sqrt(np.mean((dist - dist.mean()) ** 2))) > RING_FIT_RMS:
+            continue
+        toward = np.arctan2(-rel[:, 1], -rel[:, 0])
+        off = np.abs(np.angle(np.exp(1j * (toward - yaw[union]))))
+        if np.all(off <= ABSORB_FACING):
+            grown = union
+    return grown

@@ -43,7 +43,7 @@ from fjoin_env.formations import (
 )
 from perception.ground import CameraMount
 from perception.groups import GroupParams, detect
-from perception.ospace import ospace_center
+from perception.ospace import absorb, ospace_center
 from perception.perceiver import Perceiver, SceneEstimate
 
 OBSTACLE_STRIDE = 8  # [px] depth sub-sampling for obstacle points
@@ -178,6 +178,9 @@ class PerceptionObservation(gym.Wrapper):
             t = self.tracks[best]
             a = self.blend
             t.xy = (1 - a) * t.xy + a * xy
+            # A person seen from behind or half out of view gives a poor orientation: such a
+            # pose's low confidence moves the track's facing less.
+            a = self.blend * min(1.0, person.confidence / 0.7)
             t.yaw = math.atan2(
                 (1 - a) * math.sin(t.yaw) + a * math.sin(world_yaw),
                 (1 - a) * math.cos(t.yaw) + a * math.cos(world_yaw),
@@ -268,7 +271,10 @@ class PerceptionObservation(gym.Wrapper):
             origin = self._pose_xy
             k = min(candidates, key=lambda i: float(np.hypot(*(found.groups[i].center - origin))))
         g = found.groups[k]
-        members = [int(m) for m in g.members]
+        grouped = {int(m) for grp in found.groups for m in grp.members}
+        others = [[int(m) for m in grp.members] for i, grp in enumerate(found.groups) if i != k]
+        others += [[m] for m in confirmed if m not in grouped]
+        members = absorb(xy, yaw, [int(m) for m in g.members], others)
         center = ospace_center(xy[members], yaw[members], np.asarray(g.center, dtype=float))
         if self.target_center is not None and np.hypot(*(center - self.target_center)) < 1.0:
             # One frame's centre is noisy (it rests on estimated orientations): smooth it, and
