@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -127,7 +127,8 @@ class DetectedGroup:
     members: np.ndarray  # indices into the frame's people, sorted
     center: np.ndarray  # (2,) o-space centre in the input's units
     radius: float  # members' mean distance to the centre, in the input's units
-    cost: float  # the members' summed cost for the centre (unitless)
+    cost: float  # unitless, lower is stronger: votes, the members' summed cost for the centre;
+    # affinity, minus the summed pair logits (with bias) inside the group
 
 
 @dataclass
@@ -615,67 +616,74 @@ FEATURE_NAMES: tuple[str, ...] = (
     + tuple(f"slow_{_BASE_FEATURES[k]}" for k in _SLOW_FROM)
     + ("distance_x_facing_error",)
 )
+_STRIDE_COLUMN = np.asarray(PAIR_STRIDES)[:, None]  # (3, 1) for broadcasting over pairs
+
+OSPACE_STRIDE_MIN = 0.3  # [m] smallest stride placing a group's o-space centre (as recorded.py)
+MEMBER_BLOCK = 0.25  # [m] a third person this close to the segment person -> centre blocks it
+MEMBER_FEATURE_NAMES: tuple[str, ...] = (
+    "distance",  # [m] person to the group's o-space centre
+    "distance_to_ring",  # [m] that distance minus the members' mean distance (the ring radius)
+    "abs_distance_to_ring",  # [m] its magnitude
+    "facing_error",  # [rad] facing vs the direction to the centre, beyond the dead zone
+    "slow_facing_error",  # [rad] the same with the smoothed facing
+    "facing_error_min",  # [rad] the smaller of the two
+    "facing_error_x_distance",  # [rad m]
+    "pair_logit_mean",  # mean pair logit to the group's (other) members
+    "pair_logit_min",  # the weakest of those pair logits
+    "pair_logit_max",  # the strongest
+    "n_other_members",  # members other than this person
+    "distance_rank",  # 0 for the person nearest the centre, 1 next, ...
+    "blocker_offset",  # [m] nearest person between this one and the centre (nearer the centre)
+    "blocked",  # 1 when that person stands within MEMBER_BLOCK of the segment
+)
+MEMBER_ITERATIONS = 3  # alternations of o-space centres and learned membership
 
 
-def _base_pair_features(
-    xy: np.ndarray, theta: np.ndarray, dead: float, i: np.ndarray, j: np.ndarray
+def _facing_pair_part(
+    facing: np.ndarray, dead: float, i: np.ndarray, j: np.ndarray, d: np.ndarray, dist: np.ndarray
 ) -> np.ndarray:
-    facing = np.stack([np.cos(theta), np.sin(theta)], axis=1)
-    d = xy[j] - xy[i]
-    dist = np.hypot(d[:, 0], d[:, 1])
+    """The facing-dependent pair features, ``(10, P)`` in the order of ``_SLOW_FROM``.
 
-    def error(who: np.ndarray, vec: np.ndarray) -> np.ndarray:
-        # Angle [rad] between who's facing and vec, beyond the dead zone.
-        cos = np.sum(vec * facing[who], axis=1) / np.maximum(np.hypot(vec[:, 0], vec[:, 1]), 1e-9)
-        return np.maximum(np.arccos(np.clip(cos, -1.0, 1.0)) - dead, 0.0)
-
-    err_i, err_j = error(i, d), error(j, -d)
-    gaps = np.stack(
-        [np.hypot(*(xy[i] + s * facing[i] - xy[j] - s * facing[j]).T) for s in PAIR_STRIDES], 1
-    )
-    # Third people between the two: distance from the segment, for those strictly along it.
-    w = xy[None, :, :] - xy[i][:, None, :]  # (P, n, 2)
-    along = np.einsum("pnd,pd->pn", w, d) / np.maximum(dist**2, 1e-9)[:, None]
-    offset = (
-        np.abs(d[:, None, 0] * w[..., 1] - d[:, None, 1] * w[..., 0])
-        / np.maximum(dist, 1e-9)[:, None]
-    )
-    between = (along > 0.0) & (along < 1.0)
-    rows = np.arange(len(i))
-    between[rows, i] = False
-    between[rows, j] = False
-    blocker = np.min(np.where(between, offset, BLOCK_CAP), axis=1)
-    # Their best shared o-space among the pair's candidate centres (midpoint and mean votes).
-    best = np.full(len(i), np.inf)
-    radius = np.zeros(len(i))
-    for s in PAIR_STRIDES:
-        for c in (0.5 * (xy[i] + s * facing[i] + xy[j] + s * facing[j]), 0.5 * (xy[i] + xy[j])):
-            worse = np.maximum(error(i, c - xy[i]), error(j, c - xy[j]))
-            better = worse < best
-            best = np.where(better, worse, best)
-            radius = np.where(better, np.hypot(*(c - xy[i]).T), radius)
-    near = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
-    np.fill_diagonal(near, np.inf)
-    rank = np.argsort(np.argsort(near, axis=1), axis=1)
-    common = np.sum((near[i] < NEIGHBOUR_RADIUS) & (near[j] < NEIGHBOUR_RADIUS), axis=1)
-    return np.column_stack(
-        [
-            dist,
-            dist**2,
-            np.minimum(err_i, err_j),
-            np.maximum(err_i, err_j),
-            np.cos(err_i) + np.cos(err_j),
-            gaps,
-            gaps.min(axis=1),
-            blocker,
-            np.full(len(i), float(dead > 0.0)),
-            np.sum(facing[i] * facing[j], axis=1),
-            best,
-            radius,
-            np.minimum(rank[i, j], rank[j, i]),
-            common,
-        ]
-    )
+    ``d = xy[j] - xy[i]`` and ``dist = |d|``. The shared o-space candidates of a pair are its
+    mean votes at ``PAIR_STRIDES`` and its midpoint; from person i the mean vote at stride s
+    lies along ``d + s (f_i + f_j)``, from person j along ``-d + s (f_i + f_j)``, and the
+    midpoint along ``d`` and ``-d`` (so its facing errors are the pair's own).
+    """
+    fix, fiy = facing[i, 0], facing[i, 1]
+    fjx, fjy = facing[j, 0], facing[j, 1]
+    dx, dy = d[:, 0], d[:, 1]
+    safe = np.maximum(dist, 1e-9)
+    sx, sy = fix + fjx, fiy + fjy  # f_i + f_j
+    # Vectors from i (rows 0-2) and from j (rows 3-5) to their mean votes at each stride.
+    vx = np.concatenate([dx + _STRIDE_COLUMN * sx, -dx + _STRIDE_COLUMN * sx])
+    vy = np.concatenate([dy + _STRIDE_COLUMN * sy, -dy + _STRIDE_COLUMN * sy])
+    vn = np.hypot(vx, vy)
+    fx = np.concatenate([np.broadcast_to(fix, (3, len(i))), np.broadcast_to(fjx, (3, len(i)))])
+    fy = np.concatenate([np.broadcast_to(fiy, (3, len(i))), np.broadcast_to(fjy, (3, len(i)))])
+    cos = np.empty((8, len(i)))
+    cos[0] = (dx * fix + dy * fiy) / safe
+    cos[1] = -(dx * fjx + dy * fjy) / safe
+    cos[2:] = (vx * fx + vy * fy) / np.maximum(vn, 1e-9)
+    err = np.maximum(np.arccos(np.minimum(np.maximum(cos, -1.0), 1.0)) - dead, 0.0)
+    err_i, err_j = err[0], err[1]
+    # Candidates in the reference order: mean vote 0.3, midpoint, mean vote 0.6, 0.9.
+    worse = np.maximum(err[2:5], err[5:8])
+    mid = np.maximum(err_i, err_j)
+    cand_err = np.stack([worse[0], mid, worse[1], worse[2]])
+    cand_rad = np.stack([0.5 * vn[0], 0.5 * dist, 0.5 * vn[1], 0.5 * vn[2]])
+    pick = np.argmin(cand_err, axis=0)
+    cols = np.arange(len(i))
+    gaps = np.hypot(_STRIDE_COLUMN * (fix - fjx) - dx, _STRIDE_COLUMN * (fiy - fjy) - dy)
+    out = np.empty((10, len(i)))
+    out[0] = np.minimum(err_i, err_j)
+    out[1] = mid
+    out[2] = np.cos(err_i) + np.cos(err_j)
+    out[3:6] = gaps
+    out[6] = gaps.min(axis=0)
+    out[7] = fix * fjx + fiy * fjy
+    out[8] = cand_err[pick, cols]
+    out[9] = cand_rad[pick, cols]
+    return out
 
 
 def pair_features(
@@ -694,95 +702,421 @@ def pair_features(
     if len(i) == 0:
         return i, j, np.zeros((0, len(FEATURE_NAMES)))
     dead = quantum / 2.0
-    base = _base_pair_features(xy, theta, dead, i, j)
-    slow = base if theta_slow is None else _base_pair_features(xy, theta_slow, dead, i, j)
-    product = base[:, 0] * (base[:, 2] + base[:, 3])
-    return i, j, np.column_stack([base, slow[:, list(_SLOW_FROM)], product])
+    d = xy[j] - xy[i]
+    delta = xy[None, :, :] - xy[:, None, :]  # (a, b, 2): a -> b
+    near = np.hypot(delta[..., 0], delta[..., 1])
+    dist = near[i, j]
+    facing = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    now = _facing_pair_part(facing, dead, i, j, d, dist)
+    if theta_slow is None:
+        slow = now
+    else:
+        slow_facing = np.stack([np.cos(theta_slow), np.sin(theta_slow)], axis=1)
+        slow = _facing_pair_part(slow_facing, dead, i, j, d, dist)
+    # Third people between the two: distance from the segment, for those strictly along it.
+    w = delta[i]  # (P, n, 2): i -> everyone
+    dx, dy = d[:, 0:1], d[:, 1:2]
+    along = (w[..., 0] * dx + w[..., 1] * dy) / np.maximum(dist * dist, 1e-9)[:, None]
+    offset = np.abs(dx * w[..., 1] - dy * w[..., 0]) / np.maximum(dist, 1e-9)[:, None]
+    between = (along > 0.0) & (along < 1.0)
+    rows = np.arange(len(i))
+    between[rows, i] = False
+    between[rows, j] = False
+    blocker = np.min(np.where(between, offset, BLOCK_CAP), axis=1)
+    np.fill_diagonal(near, np.inf)
+    rank = np.argsort(np.argsort(near, axis=1), axis=1)
+    close = (near < NEIGHBOUR_RADIUS).astype(float)
+    common = (close @ close.T)[i, j]
+    features = np.empty((len(i), len(FEATURE_NAMES)))
+    features[:, 0] = dist
+    features[:, 1] = dist * dist
+    features[:, 2:9] = now[0:7].T
+    features[:, 9] = blocker
+    features[:, 10] = float(dead > 0.0)
+    features[:, 11:14] = now[7:10].T
+    features[:, 14] = np.minimum(rank[i, j], rank[j, i])
+    features[:, 15] = common
+    features[:, 16:26] = slow.T
+    features[:, 26] = dist * (now[0] + now[1])
+    return i, j, features
 
 
 @dataclass(frozen=True)
 class AffinityModel:
-    """A logistic model of "these two people share an F-formation", with its provenance.
+    """A learned model of F-formations, with its provenance.
 
-    ``logit = coef . (features - mean) / scale + intercept + bias``; ``bias`` shifts the
-    decision (selected with ``memory`` on the training frames), ``memory`` is the weight of
-    the previous frame's logit in the tracker's moving average, ``facing_memory`` that of the
-    previous smoothed facing. ``tuned_on`` names the frames it was fitted on.
+    Two logistic regressions on standardised features. The *pair* model:
+    ``logit = coef . (pair_features - mean) / scale + intercept``, "these two people share
+    an F-formation". The *membership* model: ``member_coef . (member_features -
+    member_mean) / member_scale + member_intercept``, "this person belongs to the group whose
+    o-space centre and members are these". Detection clusters the pair logits shifted by
+    ``bias``, then alternates o-space centres and membership (a person joins the group with
+    the best membership logit when it exceeds ``member_threshold``). ``memory`` is the weight
+    of the previous frame's pair logit in the tracker's moving average, ``facing_memory`` that
+    of the previous smoothed facing. ``bias``, ``memory`` and ``member_threshold`` are chosen
+    on the fitting frames; ``tuned_on`` names those frames, ``auxiliary`` the frames of other
+    datasets the two regressions also learned from (weighted down; never the reported ones).
     """
 
     mean: tuple[float, ...]
     scale: tuple[float, ...]
     coef: tuple[float, ...]
     intercept: float
+    member_mean: tuple[float, ...]
+    member_scale: tuple[float, ...]
+    member_coef: tuple[float, ...]
+    member_intercept: float
     bias: float = 0.0
     memory: float = 0.0
+    member_threshold: float = 0.0
     facing_memory: float = 0.5
     tuned_on: tuple[str, ...] = ()
+    auxiliary: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        k = len(FEATURE_NAMES)
-        if not len(self.mean) == len(self.scale) == len(self.coef) == k:
-            raise ValueError(
-                f"an AffinityModel needs {k} means, scales and coefficients "
-                f"(one per FEATURE_NAMES entry), got {len(self.mean)}, {len(self.scale)}, "
-                f"{len(self.coef)}"
-            )
-        if not all(s > 0 for s in self.scale):
-            raise ValueError("AffinityModel.scale values must be > 0")
+        for names, prefix in ((FEATURE_NAMES, ""), (MEMBER_FEATURE_NAMES, "member_")):
+            lengths = [len(getattr(self, prefix + key)) for key in ("mean", "scale", "coef")]
+            if any(length != len(names) for length in lengths):
+                raise ValueError(
+                    f"an AffinityModel needs {len(names)} {prefix}means, scales and "
+                    f"coefficients (one per {prefix.upper()}FEATURE_NAMES entry), got "
+                    f"{', '.join(map(str, lengths))}"
+                )
+            if not all(s > 0 for s in getattr(self, prefix + "scale")):
+                raise ValueError(f"AffinityModel.{prefix}scale values must be > 0")
         if not (0.0 <= self.memory < 1.0 and 0.0 <= self.facing_memory < 1.0):
             raise ValueError("AffinityModel.memory and facing_memory must be in [0, 1)")
+        # Raw-feature weights (standardisation folded in): one dot product per evaluation.
+        pair_w = np.asarray(self.coef) / np.asarray(self.scale)
+        member_w = np.asarray(self.member_coef) / np.asarray(self.member_scale)
+        object.__setattr__(self, "_pair_w", pair_w)
+        object.__setattr__(self, "_pair_b", float(self.intercept - np.asarray(self.mean) @ pair_w))
+        object.__setattr__(self, "_member_w", member_w)
+        object.__setattr__(
+            self,
+            "_member_b",
+            float(self.member_intercept - np.asarray(self.member_mean) @ member_w),
+        )
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> AffinityModel:
         """From the plain dict stored in :data:`AFFINITY` (lists become tuples)."""
         fields = dict(data)
-        for key in ("mean", "scale", "coef", "tuned_on"):
+        for key in ("mean", "scale", "coef", "member_mean", "member_scale", "member_coef"):
             fields[key] = tuple(fields.get(key, ()))
+        fields["tuned_on"] = tuple(fields.get("tuned_on", ()))
+        fields["auxiliary"] = tuple(fields.get("auxiliary", ()))
         fields.pop("objective", None)
         return cls(**fields)
 
+    def as_dict(self) -> dict[str, Any]:
+        """The plain dict :meth:`from_dict` reads (what ``AFFINITY`` stores)."""
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
     def logits(self, features: np.ndarray) -> np.ndarray:
-        z = (features - np.asarray(self.mean)) / np.asarray(self.scale)
-        return z @ np.asarray(self.coef) + self.intercept + self.bias
+        """Pair logits (without ``bias``) of pair features ``(P, k)``."""
+        return features @ self._pair_w + self._pair_b  # type: ignore[attr-defined]
+
+    def member_logits(self, features: np.ndarray) -> np.ndarray:
+        """Membership logits of member features ``(..., k)``."""
+        return features @ self._member_w + self._member_b  # type: ignore[attr-defined]
 
 
 def correlation_clustering(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Labels maximising the summed weight of pairs put together (weights may be negative).
 
     Starts from singletons and applies the best single move (a person to another cluster or
-    alone) or merge of two clusters while one gains; exact moves, vectorised.
+    alone) or merge of two clusters while one gains. No move or merge that joins people
+    across two components of the graph of positive weights ever gains, so each component is
+    searched on its own: a pair is joined outright, larger components by the greedy search.
     """
-    weights = np.zeros((n, n))
-    weights[i, j] = w
-    weights[j, i] = w
     labels = np.arange(n)
-    for _ in range(4 * n * n + 10):
-        onehot = (labels[:, None] == np.arange(n)[None, :]).astype(float)
-        sizes = onehot.sum(axis=0)
-        pull = weights @ onehot  # (person, cluster) summed weight to its members
-        own = pull[np.arange(n), labels]
-        gain = pull - own[:, None]
-        empty = np.flatnonzero(sizes == 0)
-        gain[:, sizes == 0] = -np.inf
-        if empty.size:
-            gain[:, empty[0]] = -own  # leaving to be alone
-        gain[np.arange(n), labels] = -np.inf
-        person, target = np.unravel_index(int(np.argmax(gain)), gain.shape)
-        best_gain, move = float(gain[person, target]), ("move", int(person), int(target))
-        used = np.flatnonzero(sizes > 0)
-        if used.size > 1:
-            between = (onehot.T @ weights @ onehot)[np.ix_(used, used)]
-            np.fill_diagonal(between, -np.inf)
-            a, b = np.unravel_index(int(np.argmax(between)), between.shape)
-            if between[a, b] > best_gain:
-                best_gain, move = float(between[a, b]), ("merge", int(used[a]), int(used[b]))
+    positive = np.flatnonzero(w > 0.0)
+    if positive.size == 0:
+        return labels
+    root = list(range(n))
+
+    def find(a: int) -> int:
+        while root[a] != a:
+            root[a] = root[root[a]]
+            a = root[a]
+        return a
+
+    pair_weight: dict[tuple[int, int], float] = {}
+    for a, b, value in zip(i[positive].tolist(), j[positive].tolist(), w[positive].tolist()):
+        pair_weight[(a, b) if a < b else (b, a)] = value
+        ra, rb = find(a), find(b)
+        if ra != rb:
+            root[max(ra, rb)] = min(ra, rb)
+    components: dict[int, list[int]] = {}
+    for a in range(n):
+        components.setdefault(find(a), []).append(a)
+    weights: np.ndarray | None = None
+    for members in components.values():
+        if len(members) == 1:
+            continue
+        if len(members) == 2:
+            # Two singletons joined by a positive weight: the search merges them if it gains.
+            if pair_weight[(members[0], members[1])] > 1e-9:
+                labels[members[1]] = members[0]
+            continue
+        if weights is None:
+            weights = np.zeros((n, n))
+            weights[i, j] = w
+            weights[j, i] = w
+        sub = _greedy_clustering(weights[np.ix_(members, members)].tolist())
+        for local, a in enumerate(members):
+            labels[a] = members[sub[local]]
+    return labels
+
+
+def _greedy_clustering(weights: list[list[float]]) -> list[int]:
+    """The greedy correlation clustering of one component (``weights``: m x m, zero diagonal).
+
+    Labels are local indices. Each step takes the best gain among moving one person to
+    another cluster, leaving to be alone, and merging two clusters (merges only when strictly
+    better than the best move), scanning in index order as the vectorised search did.
+    """
+    m = len(weights)
+    labels = list(range(m))
+    # pull[p][c]: summed weight from p to the members of cluster c.
+    pull = [row[:] for row in weights]
+    sizes = [1] * m
+    for _ in range(4 * m * m + 10):
+        best_gain, move = -math.inf, (0, 0, 0)
+        empty = next((c for c in range(m) if sizes[c] == 0), -1)
+        for p in range(m):
+            row = pull[p]
+            own_label = labels[p]
+            own = row[own_label]
+            for c in range(m):
+                if c == own_label:
+                    continue
+                if sizes[c]:
+                    gain = row[c] - own
+                elif c == empty:
+                    gain = -own
+                else:
+                    continue
+                if gain > best_gain:
+                    best_gain, move = gain, (0, p, c)
+        used = [c for c in range(m) if sizes[c]]
+        if len(used) > 1:
+            best_merge, pair = -math.inf, (0, 0)
+            for a in used:
+                members_a = [p for p in range(m) if labels[p] == a]
+                for b in used:
+                    if b == a:
+                        continue
+                    between = 0.0
+                    for p in members_a:
+                        between += pull[p][b]
+                    if between > best_merge:
+                        best_merge, pair = between, (a, b)
+            if best_merge > best_gain:
+                best_gain, move = best_merge, (1, pair[0], pair[1])
         if best_gain <= 1e-9:
             break
-        if move[0] == "move":
-            labels[move[1]] = move[2]
-        else:
-            labels[labels == move[2]] = move[1]
+        kind, x, target = move
+        movers = [x] if kind == 0 else [p for p in range(m) if labels[p] == target]
+        dest = target if kind == 0 else x
+        for p in movers:
+            source = labels[p]
+            labels[p] = dest
+            sizes[source] -= 1
+            sizes[dest] += 1
+            for q in range(m):
+                w_qp = weights[q][p]
+                pull[q][source] -= w_qp
+                pull[q][dest] += w_qp
     return labels
+
+
+def ospace_centers(
+    xy: np.ndarray, facing: np.ndarray, member_mask: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """O-space centres ``(G, 2)`` [m] of groups given as a ``(G, n)`` member mask, and the
+    members' mean distance to them ``(G,)``.
+
+    A group's centre is the mean of its members' votes (GCFF's rule), each a stride in front
+    of its member; the stride is the members' mean distance to their centroid (at least
+    ``OSPACE_STRIDE_MIN``), the rule :func:`fjoin_env.recorded.ospace_center` uses for the
+    recorded ground truth: inward-facing rings give their centroid, side-by-side pairs a
+    point in front of them.
+    """
+    mask = member_mask.astype(float)
+    size = mask.sum(axis=1)
+    centroid = (mask @ xy) / size[:, None]
+    to_centroid = np.hypot(xy[None, :, 0] - centroid[:, 0:1], xy[None, :, 1] - centroid[:, 1:2])
+    stride = np.maximum((to_centroid * mask).sum(axis=1) / size, OSPACE_STRIDE_MIN)
+    centers = centroid + stride[:, None] * (mask @ facing) / size[:, None]
+    return centers, stride
+
+
+def member_features(
+    xy: np.ndarray,
+    facing: np.ndarray,
+    facing_slow: np.ndarray,
+    dead: float,
+    centers: np.ndarray,
+    member_mask: np.ndarray,
+    logits: np.ndarray,
+) -> np.ndarray:
+    """Everyone's features for membership in each group, ``(G, n, k)``
+    (:data:`MEMBER_FEATURE_NAMES`).
+
+    ``centers`` (G, 2) [m] and ``member_mask`` (G, n) describe the groups, ``logits`` (n, n)
+    the pair logits (any diagonal), ``dead`` [rad] the facing error that costs nothing.
+    """
+    g_count, n = member_mask.shape
+    vx = centers[:, 0:1] - xy[None, :, 0]  # (G, n) person -> centre
+    vy = centers[:, 1:2] - xy[None, :, 1]
+    r = np.hypot(vx, vy)
+    safe = np.maximum(r, 1e-9)
+    cos = np.empty((2, g_count, n))
+    cos[0] = (vx * facing[:, 0] + vy * facing[:, 1]) / safe
+    cos[1] = (vx * facing_slow[:, 0] + vy * facing_slow[:, 1]) / safe
+    err = np.maximum(np.arccos(np.minimum(np.maximum(cos, -1.0), 1.0)) - dead, 0.0)
+    mask = member_mask.astype(float)
+    size = mask.sum(axis=1, keepdims=True)
+    ring = (r * mask).sum(axis=1, keepdims=True) / size
+    # Pair logits from each person to the group's other members.
+    others = np.broadcast_to(member_mask[:, None, :], (g_count, n, n)).copy()
+    idx = np.arange(n)
+    others[:, idx, idx] = False
+    to_members = np.broadcast_to(logits[None, :, :], (g_count, n, n))
+    count = others.sum(axis=2)
+    total = np.where(others, to_members, 0.0).sum(axis=2)
+    low = np.where(others, to_members, np.inf).min(axis=2)
+    high = np.where(others, to_members, -np.inf).max(axis=2)
+    rank = np.argsort(np.argsort(r, axis=1), axis=1)
+    # Visibility: person k between person a and the centre, nearer the centre than a.
+    wx = xy[None, :, 0] - xy[:, None, 0]  # (a, k) a -> k
+    wy = xy[None, :, 1] - xy[:, None, 1]
+    along = (vx[:, :, None] * wx[None] + vy[:, :, None] * wy[None]) / np.maximum(r * r, 1e-9)[
+        :, :, None
+    ]
+    offset = np.abs(vx[:, :, None] * wy[None] - vy[:, :, None] * wx[None]) / safe[:, :, None]
+    between = (along > 0.0) & (along < 1.0) & (r[:, None, :] < r[:, :, None])
+    between[:, idx, idx] = False
+    blocker = np.min(np.where(between, offset, BLOCK_CAP), axis=2)
+    out = np.empty((g_count, n, len(MEMBER_FEATURE_NAMES)))
+    out[..., 0] = r
+    out[..., 1] = r - ring
+    out[..., 2] = np.abs(r - ring)
+    out[..., 3] = err[0]
+    out[..., 4] = err[1]
+    out[..., 5] = np.minimum(err[0], err[1])
+    out[..., 6] = err[0] * r
+    out[..., 7] = np.where(count > 0, total / np.maximum(count, 1), 0.0)
+    out[..., 8] = np.where(count > 0, low, 0.0)
+    out[..., 9] = np.where(count > 0, high, 0.0)
+    out[..., 10] = count
+    out[..., 11] = rank
+    out[..., 12] = blocker
+    out[..., 13] = blocker < MEMBER_BLOCK
+    return out
+
+
+def _affinity_groups(
+    xy: np.ndarray,
+    facing: np.ndarray,
+    facing_slow: np.ndarray,
+    dead: float,
+    i: np.ndarray,
+    j: np.ndarray,
+    w: np.ndarray,
+    model: AffinityModel,
+    bias: float,
+    threshold: float,
+) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """Groups from pair logits ``w`` (smoothed, without bias): their members (sorted index
+    arrays, ordered by first member), o-space centres ``(G, 2)`` and mean radii ``(G,)``.
+
+    The correlation clustering of ``w + bias`` proposes groups; then, as GCFF alternates
+    labelling and centres, each group's o-space centre is placed and everyone joins the group
+    whose learned membership logit is best, when it exceeds ``threshold`` (else no group),
+    until the groups stop changing (at most ``MEMBER_ITERATIONS`` times); last, groups merge
+    while a union explains its members better (:func:`_merge_groups`).
+    """
+    n = len(xy)
+    clusters = correlation_clustering(n, i, j, w + bias)
+    counts = np.bincount(clusters, minlength=n)
+    sizable = np.flatnonzero(counts >= 2)  # labels of clusters of two or more
+    if len(sizable) == 0:
+        return [], np.zeros((0, 2)), np.zeros(0)
+    mask = clusters[None, :] == sizable[:, None]  # (G, n)
+    mask = mask[np.argsort(np.argmax(mask, axis=1), kind="stable")]  # by first member
+    logits = np.zeros((n, n))
+    logits[i, j] = w
+    logits[j, i] = w
+    centers, _ = ospace_centers(xy, facing, mask)
+    for _ in range(MEMBER_ITERATIONS):
+        scores = model.member_logits(
+            member_features(xy, facing, facing_slow, dead, centers, mask, logits)
+        )
+        best = np.argmax(scores, axis=0)
+        joined = scores[best, np.arange(n)] > threshold
+        new = (best[None, :] == np.arange(len(mask))[:, None]) & joined[None, :]
+        new = new[new.sum(axis=1) >= 2]
+        if new.shape == mask.shape and np.array_equal(new, mask):
+            break
+        mask = new
+        if len(mask) == 0:
+            return [], np.zeros((0, 2)), np.zeros(0)
+        order = np.argsort(np.argmax(mask, axis=1), kind="stable")
+        mask = mask[order]
+        centers, _ = ospace_centers(xy, facing, mask)
+    mask, centers = _merge_groups(
+        xy, facing, facing_slow, dead, mask, centers, logits, model, threshold
+    )
+    radii = (
+        np.hypot(xy[None, :, 0] - centers[:, 0:1], xy[None, :, 1] - centers[:, 1:2]) * mask
+    ).sum(axis=1) / mask.sum(axis=1)
+    return [np.flatnonzero(row) for row in mask], centers, radii
+
+
+def _merge_groups(
+    xy: np.ndarray,
+    facing: np.ndarray,
+    facing_slow: np.ndarray,
+    dead: float,
+    mask: np.ndarray,
+    centers: np.ndarray,
+    logits: np.ndarray,
+    model: AffinityModel,
+    threshold: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Merge groups while a union explains its members better than its two parts.
+
+    GCFF's label cost prefers one o-space to two when the votes allow it; here the learned
+    membership decides: two groups merge when every member of the union clears ``threshold``
+    at the union's o-space centre and the members' summed membership logits exceed those of
+    the two groups apart (the best such merge first). A wide ring whose opposite members are
+    too far apart for their pair evidence to agree is found whole this way.
+    """
+    while len(mask) >= 2:
+        own = model.member_logits(
+            member_features(xy, facing, facing_slow, dead, centers, mask, logits)
+        )
+        own_sum = (own * mask).sum(axis=1)
+        a, b = np.triu_indices(len(mask), 1)
+        union = mask[a] | mask[b]
+        union_centers, _ = ospace_centers(xy, facing, union)
+        scores = model.member_logits(
+            member_features(xy, facing, facing_slow, dead, union_centers, union, logits)
+        )
+        clears = np.all(scores > threshold, axis=1, where=union)
+        gain = np.where(clears, (scores * union).sum(axis=1) - own_sum[a] - own_sum[b], -np.inf)
+        k = int(np.argmax(gain))
+        if not gain[k] > 0.0:
+            break
+        keep = np.ones(len(mask), dtype=bool)
+        keep[[a[k], b[k]]] = False
+        mask = np.concatenate([mask[keep], union[k : k + 1]])
+        mask = mask[np.argsort(np.argmax(mask, axis=1), kind="stable")]
+        centers, _ = ospace_centers(xy, facing, mask)
+    return mask, centers
 
 
 def _detect_affinity(
@@ -793,44 +1127,40 @@ def _detect_affinity(
     theta_slow: np.ndarray | None = None,
     previous_logits: np.ndarray | None = None,
 ) -> tuple[GroupDetection, np.ndarray]:
-    """Affinity detection on metric input; returns the detection and its pair logits (n, n).
+    """Affinity detection on metric input; returns the detection and its pair logits (n, n)
+    (smoothed, without bias; NaN on the diagonal).
 
     ``previous_logits`` (n, n), NaN where unknown, are last frame's logits of the same people.
     """
     n = len(xy)
     quantum = _resolve_quantum(params, theta)
-    logits = np.full((n, n), np.nan)
     if n < 2:
         labels = np.full(n, -1, dtype=int)
-        return GroupDetection([], np.arange(n), labels, 0.0, quantum), logits
+        return GroupDetection([], np.arange(n), labels, 0.0, quantum), np.full((n, n), np.nan)
     i, j, features = pair_features(xy, theta, quantum, theta_slow)
     w = model.logits(features)
     if previous_logits is not None and model.memory > 0:
         before = previous_logits[i, j]
         known = np.isfinite(before)
         w = np.where(known, model.memory * before + (1.0 - model.memory) * w, w)
+    facing = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    facing_slow = (
+        facing if theta_slow is None else np.stack([np.cos(theta_slow), np.sin(theta_slow)], 1)
+    )
+    members, centers, radii = _affinity_groups(
+        xy, facing, facing_slow, quantum / 2.0, i, j, w, model, model.bias, model.member_threshold
+    )
+    logits = np.full((n, n), np.nan)
     logits[i, j] = w
     logits[j, i] = w
-    clusters = correlation_clustering(n, i, j, w)
-    frame = _Frame(xy, theta, params, quantum, theta_slow)
-    groups: list[DetectedGroup] = []
     labels = np.full(n, -1, dtype=int)
+    groups: list[DetectedGroup] = []
     energy = 0.0
-    for c in np.unique(clusters):
-        members = np.flatnonzero(clusters == c)
-        if members.size < 2:
-            continue
-        labels[members] = len(groups)
-        inside = np.isin(i, members) & np.isin(j, members)
-        energy -= float(w[inside].sum())
-        # The o-space centre: the vote model's best fit for these members.
-        mid = 0.5 * (params.stride_min + params.stride_max)
-        start = np.r_[np.mean(xy[members] + mid * frame.facing[members], axis=0), mid]
-        cand = frame.fit(members, start)
-        center = cand[:2].copy()
-        radius = float(np.mean(np.hypot(*(xy[members] - center).T)))
-        cost = float(frame.cost(cand[None, :])[members, 0].clip(max=_INF).sum())
-        groups.append(DetectedGroup(members, center, radius, cost))
+    for k, m in enumerate(members):
+        labels[m] = k
+        inside = logits[np.ix_(m, m)][np.triu_indices(len(m), 1)] + model.bias
+        energy -= float(inside.sum())
+        groups.append(DetectedGroup(m, centers[k].copy(), float(radii[k]), -float(inside.sum())))
     detection = GroupDetection(groups, np.flatnonzero(labels < 0), labels, energy, quantum)
     return detection, logits
 
@@ -858,10 +1188,16 @@ METHODS: tuple[str, ...] = ("affinity", "votes")
 
 def default_affinity() -> AffinityModel:
     """The affinity model fitted on all three released recorded datasets (see docs)."""
-    entry = AFFINITY.get("default")
-    if not entry:
-        raise RuntimeError("no default affinity model is stored in perception.groups.AFFINITY")
-    return AffinityModel.from_dict(entry)
+    global _DEFAULT_AFFINITY
+    if _DEFAULT_AFFINITY is None:
+        entry = AFFINITY.get("default")
+        if not entry:
+            raise RuntimeError("no default affinity model is stored in perception.groups.AFFINITY")
+        _DEFAULT_AFFINITY = AffinityModel.from_dict(entry)
+    return _DEFAULT_AFFINITY
+
+
+_DEFAULT_AFFINITY: AffinityModel | None = None  # parsed once: detect() runs every frame
 
 
 def _check_method(method: str) -> str:

@@ -140,15 +140,20 @@ def test_tracker_follows_people_with_and_without_ids(method):
     assert with_ids.n_frames == 0
 
 
-def test_tracker_rides_out_a_brief_head_turn():
-    xy, theta = facing_centre((0.0, 0.0), [0.0, 120.0, 240.0], 0.7)
+@pytest.mark.parametrize(
+    "method, ring, turn_deg",
+    [("votes", 0.7, 110.0), ("affinity", 0.9, 150.0)],
+)
+def test_tracker_rides_out_a_brief_head_turn(method, ring, turn_deg):
+    xy, theta = facing_centre((0.0, 0.0), [0.0, 120.0, 240.0], ring)
+    # Settings of the vote model's temporal smoothing (the affinity model has its own).
     params = GroupParams(keep_discount=0.9, stick_bonus=0.9, facing_memory=0.8)
-    tracker = GroupTracker(params)
+    tracker = GroupTracker(params, method=method)
     for _ in range(4):
         tracker.update(xy[:, 0], xy[:, 1], theta, ids=[1, 2, 3])
     turned = theta.copy()
-    turned[0] += math.radians(110.0)  # glances far to the side for one frame
-    single = detect(xy[:, 0], xy[:, 1], turned, params)
+    turned[0] += math.radians(turn_deg)  # glances far to the side for one frame
+    single = detect(xy[:, 0], xy[:, 1], turned, params, method=method)
     smoothed = tracker.update(xy[:, 0], xy[:, 1], turned, ids=[1, 2, 3])
     assert frozenset({0, 1, 2}) not in as_sets(single.member_lists())
     assert as_sets(smoothed.member_lists()) == {frozenset({0, 1, 2})}
@@ -318,10 +323,26 @@ def test_stored_models_say_what_they_were_fitted_on():
         second = AffinityModel.from_dict(folds["second"])
         assert set(first.tuned_on).isdisjoint(second.tuned_on)
         assert all(label.startswith(name + "/") for label in first.tuned_on)
+        for model in (first, second):
+            # The other datasets may help a cv fit, its own dataset never does.
+            assert model.auxiliary
+            assert not any(label.startswith(name + "/") for label in model.auxiliary)
     for name, entry in AFFINITY["lodo"].items():
         assert not any(label.startswith(name + "/") for label in entry["tuned_on"])
+        assert not any(label.startswith(name + "/") for label in entry.get("auxiliary", []))
     with pytest.raises(ValueError, match="one per FEATURE_NAMES"):
-        AffinityModel(mean=(0.0,), scale=(1.0,), coef=(1.0,), intercept=0.0)
+        AffinityModel(
+            mean=(0.0,),
+            scale=(1.0,),
+            coef=(1.0,),
+            intercept=0.0,
+            member_mean=default.member_mean,
+            member_scale=default.member_scale,
+            member_coef=default.member_coef,
+            member_intercept=0.0,
+        )
+    with pytest.raises(ValueError, match="one per MEMBER_FEATURE_NAMES"):
+        AffinityModel(**{**default.as_dict(), "member_coef": (1.0,)})
 
 
 def test_correlation_clustering_keeps_positive_pairs_together():

@@ -38,7 +38,7 @@ import math
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -55,12 +55,16 @@ from perception.group_metrics import (
 )
 from perception.groups import (
     AFFINITY,
+    MEMBER_FEATURE_NAMES,
     VOTES_TUNED,
     AffinityModel,
     GroupParams,
     GroupTracker,
     PersonFollower,
+    _affinity_groups,
+    member_features,
     orientation_quantum,
+    ospace_centers,
     pair_features,
 )
 
@@ -295,64 +299,242 @@ def score(tuning: dict[str, list[Split]], factory: DetectorFactory) -> float:
 # -- fitting the affinity model --------------------------------------------------------------
 AFFINITY_MEMORIES = (0.0, 0.25, 0.5, 0.75)  # logit moving-average weights tried
 AFFINITY_BIASES = (-1.0, -0.5, 0.0, 0.5, 1.0)  # logit shifts tried
+MEMBER_THRESHOLDS = (-1.0, -0.5, 0.0, 0.5, 1.0)  # membership logits a person must exceed
 FACING_MEMORY = 0.5  # smoothed-facing weight: fixed beforehand, not tuned
-LOGISTIC_C = 1.0  # inverse L2 strength of the logistic regression: sklearn's default
+LOGISTIC_C = 1.0  # inverse L2 strength of the logistic regressions: sklearn's default
+AUXILIARY_SHARE = 0.5  # share of the fitting weight the other datasets get in a cv fit
 
 
-def affinity_samples(splits: Sequence[Split], scale: float | None = None) -> tuple[np.ndarray, ...]:
-    """Pair features as the tracker sees them, and labels (1: same annotated group)."""
+@dataclass
+class FrameSample:
+    """One frame as the tracker sees it, with its annotation, for fitting."""
+
+    ids: np.ndarray
+    xy: np.ndarray  # (n, 2) [m]
+    facing: np.ndarray  # (n, 2)
+    facing_slow: np.ndarray  # (n, 2) the follower's smoothed facing
+    mapping: np.ndarray  # previous frame's index -> this frame's index (-1: gone)
+    dead: float  # [rad] half the orientation quantum
+    i: np.ndarray
+    j: np.ndarray
+    features: np.ndarray  # (P, k) pair features
+    same: np.ndarray  # (P,) 1 when the pair shares an annotated group
+    groups: list[list[int]]  # annotated groups (ids)
+    group_mask: np.ndarray  # (G, n) observed members of each annotated group of 2 or more
+
+
+def frame_samples(split: Split, scale: float | None = None) -> list[FrameSample]:
+    """The split's frames as the tracker sees them (same follower, features, units)."""
+    unit = scale if scale else metres_per_unit(split.recording.units)
+    follower = PersonFollower(FACING_MEMORY, GroupParams().match_gate)
+    out = []
+    for fr in split.frames:
+        xy = fr.xy * unit
+        mapping, theta_slow = follower.step(xy, fr.theta, fr.ids)
+        quantum = orientation_quantum(fr.theta)
+        i, j, features = pair_features(xy, fr.theta, quantum, theta_slow)
+        group_of = {pid: k for k, grp in enumerate(fr.groups) for pid in grp}
+        label = np.array([group_of.get(int(pid), -1) for pid in fr.ids])
+        same = (label[i] == label[j]) & (label[i] >= 0)
+        masks = [label == k for k in range(len(fr.groups))]
+        mask = np.array([m for m in masks if m.sum() >= 2]).reshape(-1, len(fr.ids))
+        out.append(
+            FrameSample(
+                fr.ids,
+                xy,
+                np.stack([np.cos(fr.theta), np.sin(fr.theta)], axis=1),
+                np.stack([np.cos(theta_slow), np.sin(theta_slow)], axis=1),
+                mapping,
+                quantum / 2.0,
+                i,
+                j,
+                features,
+                same.astype(int),
+                fr.groups,
+                mask,
+            )
+        )
+    return out
+
+
+def smoothed_logits(stream: Sequence[FrameSample], model: AffinityModel, memory: float) -> list:
+    """Each frame's pair logits with the tracker's moving average (weight ``memory``)."""
+    out, previous = [], None
+    for fs in stream:
+        w = model.logits(fs.features)
+        if previous is not None and memory > 0:
+            n = len(fs.ids)
+            before = np.full((n, n), np.nan)
+            prev_k = np.flatnonzero(fs.mapping >= 0)
+            cur_k = fs.mapping[prev_k]
+            before[np.ix_(cur_k, cur_k)] = previous[np.ix_(prev_k, prev_k)]
+            b = before[fs.i, fs.j]
+            w = np.where(np.isfinite(b), memory * b + (1.0 - memory) * w, w)
+        n = len(fs.ids)
+        previous = np.full((n, n), np.nan)
+        previous[fs.i, fs.j] = w
+        previous[fs.j, fs.i] = w
+        out.append(w)
+    return out
+
+
+def stream_groups(
+    stream: Sequence[FrameSample],
+    model: AffinityModel,
+    memory: float,
+    bias: float,
+    threshold: float,
+    logits: list | None = None,
+) -> list[list[list[int]]]:
+    """Detected groups (ids) of every frame of a stream, exactly as the tracker finds them."""
+    logits = logits if logits is not None else smoothed_logits(stream, model, memory)
+    out = []
+    for fs, w in zip(stream, logits):
+        if len(fs.ids) < 2:
+            out.append([])
+            continue
+        members, _, _ = _affinity_groups(
+            fs.xy, fs.facing, fs.facing_slow, fs.dead, fs.i, fs.j, w, model, bias, threshold
+        )
+        out.append([[int(fs.ids[k]) for k in m] for m in members])
+    return out
+
+
+def _member_samples(
+    stream: Sequence[FrameSample], model: AffinityModel
+) -> tuple[np.ndarray, np.ndarray]:
+    """Membership features of everyone for every annotated group (its o-space centre as the
+    recorded scenes place it), and labels (1: a member)."""
     features, labels = [], []
-    gate = GroupParams().match_gate
-    for split in splits:
-        unit = scale if scale else metres_per_unit(split.recording.units)
-        follower = PersonFollower(FACING_MEMORY, gate)
-        for fr in split.frames:
-            xy = fr.xy * unit
-            _, theta_slow = follower.step(xy, fr.theta, fr.ids)
-            i, j, f = pair_features(xy, fr.theta, orientation_quantum(fr.theta), theta_slow)
-            group_of = {pid: k for k, grp in enumerate(fr.groups) for pid in grp}
-            a = [group_of.get(int(pid), -1) for pid in fr.ids[i]]
-            b = [group_of.get(int(pid), -2) for pid in fr.ids[j]]
-            features.append(f)
-            labels.append(np.asarray(a) == np.asarray(b))
+    for fs in stream:
+        if len(fs.group_mask) == 0:
+            continue
+        n = len(fs.ids)
+        w = np.zeros((n, n))
+        w[fs.i, fs.j] = w[fs.j, fs.i] = model.logits(fs.features)
+        centers, _ = ospace_centers(fs.xy, fs.facing, fs.group_mask)
+        f = member_features(fs.xy, fs.facing, fs.facing_slow, fs.dead, centers, fs.group_mask, w)
+        features.append(f.reshape(-1, f.shape[-1]))
+        labels.append(fs.group_mask.reshape(-1))
+    if not features:
+        return np.zeros((0, len(MEMBER_FEATURE_NAMES))), np.zeros(0)
     return np.concatenate(features), np.concatenate(labels).astype(int)
 
 
-def fit_affinity(tuning: dict[str, list[Split]], log: Any = None) -> tuple[AffinityModel, float]:
-    """Fit the pairwise logistic model on ``tuning``'s frames, then pick memory and bias.
-
-    The features are standardised and a logistic regression (L2, ``C = LOGISTIC_C``) is fitted
-    on every pair of every frame pooled over the datasets; then the tracker's logit memory and
-    the decision bias are chosen from a small grid by the tuning objective on the same frames.
-    """
+def _weighted_logistic(
+    parts: Sequence[tuple[np.ndarray, np.ndarray, float]],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Standardised L2 logistic regression on several parts, each ``(X, y, total_weight)``
+    (a part's samples share its total weight evenly). Returns mean, scale, coef, intercept."""
     from sklearn.linear_model import LogisticRegression
 
-    parts = [affinity_samples(splits) for splits in tuning.values()]
+    parts = [p for p in parts if len(p[1])]
     x = np.concatenate([p[0] for p in parts])
     y = np.concatenate([p[1] for p in parts])
     if y.min() == y.max():
-        raise ValueError("the tuning frames need pairs both inside and outside groups")
+        raise ValueError("the fitting frames need samples both inside and outside groups")
+    weight = np.concatenate([np.full(len(p[1]), p[2] / len(p[1])) for p in parts])
     mean, scale = x.mean(axis=0), x.std(axis=0)
     scale = np.where(scale > 1e-9, scale, 1.0)
-    lr = LogisticRegression(C=LOGISTIC_C, max_iter=5000).fit((x - mean) / scale, y)
+    lr = LogisticRegression(C=LOGISTIC_C, max_iter=5000)
+    lr.fit((x - mean) / scale, y, sample_weight=weight)
+    return mean, scale, lr.coef_[0], float(lr.intercept_[0])
+
+
+def _part_weights(counts: dict[str, int], tuning: Sequence[str]) -> dict[str, float]:
+    """Total fitting weight per dataset from its sample count: every tuning dataset the same
+    (the mean of their counts, so a sample weighs about 1), the other (auxiliary) datasets
+    together ``AUXILIARY_SHARE`` of the whole, split evenly between them."""
+    unit = float(np.mean([counts[k] for k in tuning]))
+    weights = {k: unit for k in tuning}
+    auxiliary = [k for k in counts if k not in tuning]
+    if auxiliary:
+        total = unit * len(tuning) * AUXILIARY_SHARE / (1.0 - AUXILIARY_SHARE)
+        weights.update({k: total / len(auxiliary) for k in auxiliary})
+    return weights
+
+
+def fit_affinity(
+    tuning: dict[str, list[Split]],
+    auxiliary: dict[str, list[Split]] | None = None,
+    log: Any = None,
+) -> tuple[AffinityModel, float]:
+    """Fit the affinity model on ``tuning``'s frames (helped by ``auxiliary`` datasets), then
+    choose memory, bias and membership threshold on ``tuning``'s frames.
+
+    The pair model is a standardised L2 logistic regression (``C = LOGISTIC_C``) on every pair
+    of every frame; each tuning dataset weighs the same and the auxiliary datasets together
+    ``AUXILIARY_SHARE`` of the whole. The membership model is fitted the same way on everyone's
+    features for each annotated group (its centre placed as for the recorded scenes, the pair
+    logits from the pair model). Then the tracker's memory, the bias and the membership
+    threshold are chosen from a 4 x 5 x 5 grid by the tuning objective (mean F1 at both
+    thresholds, averaged over the tuning datasets) on the tuning frames only.
+    """
+    auxiliary = auxiliary or {}
+    streams = {
+        name: [frame_samples(s) for s in splits] for name, splits in {**tuning, **auxiliary}.items()
+    }
+
+    def frames_of(name: str) -> list[FrameSample]:
+        return [fs for stream in streams[name] for fs in stream]
+
+    pair_x = {k: np.concatenate([fs.features for fs in frames_of(k)]) for k in streams}
+    pair_y = {k: np.concatenate([fs.same for fs in frames_of(k)]) for k in streams}
+    weights = _part_weights({k: len(v) for k, v in pair_y.items()}, list(tuning))
+    pair = _weighted_logistic([(pair_x[k], pair_y[k], weights[k]) for k in streams])
+    n_member = len(MEMBER_FEATURE_NAMES)
+    # The membership samples need pair logits only: a membership model of zeros stands in.
+    unused = (np.zeros(n_member), np.ones(n_member), np.zeros(n_member), 0.0)
     labels = tuple(s.label for splits in tuning.values() for s in splits)
-    base = AffinityModel(
-        mean=tuple(float(v) for v in mean),
-        scale=tuple(float(v) for v in scale),
-        coef=tuple(float(v) for v in lr.coef_[0]),
-        intercept=float(lr.intercept_[0]),
-        facing_memory=FACING_MEMORY,
-        tuned_on=labels,
-    )
+    pair_only = _model(pair, unused, labels)
+    member_parts = {k: _member_samples(frames_of(k), pair_only) for k in streams}
+    weights = _part_weights({k: len(v[1]) for k, v in member_parts.items()}, list(tuning))
+    member = _weighted_logistic([(*member_parts[k], weights[k]) for k in streams])
+    base = _model(pair, member, labels)
     best, best_model = -math.inf, base
-    for memory, bias in itertools.product(AFFINITY_MEMORIES, AFFINITY_BIASES):
-        model = AffinityModel(**{**asdict(base), "memory": memory, "bias": bias})
-        value = score(tuning, tracker_factory("affinity", GroupParams(), model))
-        if value > best + 1e-9:
-            best, best_model = value, model
-            if log:
-                print(f"memory {memory} bias {bias}: {best:.4f}", file=log, flush=True)
+    for memory in AFFINITY_MEMORIES:
+        logits = {k: [smoothed_logits(s, base, memory) for s in streams[k]] for k in tuning}
+        for bias, threshold in itertools.product(AFFINITY_BIASES, MEMBER_THRESHOLDS):
+            results = []
+            for k in tuning:
+                truths, found = [], []
+                for stream, w in zip(streams[k], logits[k]):
+                    truths += [fs.groups for fs in stream]
+                    found += stream_groups(stream, base, memory, bias, threshold, w)
+                results.append(evaluate_frames(truths, found))
+            value = objective(results)
+            if value > best + 1e-9:
+                best = value
+                best_model = replace(base, memory=memory, bias=bias, member_threshold=threshold)
+                if log:
+                    print(
+                        f"memory {memory} bias {bias} threshold {threshold}: {best:.4f}",
+                        file=log,
+                        flush=True,
+                    )
     return best_model, best
+
+
+def _model(
+    pair: tuple[np.ndarray, np.ndarray, np.ndarray, float],
+    member: tuple[np.ndarray, np.ndarray, np.ndarray, float],
+    tuned_on: tuple[str, ...],
+) -> AffinityModel:
+    def floats(v: np.ndarray) -> tuple[float, ...]:
+        return tuple(float(x) for x in v)
+
+    return AffinityModel(
+        mean=floats(pair[0]),
+        scale=floats(pair[1]),
+        coef=floats(pair[2]),
+        intercept=pair[3],
+        member_mean=floats(member[0]),
+        member_scale=floats(member[1]),
+        member_coef=floats(member[2]),
+        member_intercept=member[3],
+        facing_memory=FACING_MEMORY,
+        tuned_on=tuned_on,
+    )
 
 
 # -- tuning the vote model -------------------------------------------------------------------
@@ -493,6 +675,17 @@ def tuning_sets(
         else:
             raise ValueError(f"unknown tuning plan {plan!r}; known: {', '.join(TUNE_PLANS)}")
     return runs
+
+
+def auxiliary_sets(
+    datasets: dict[str, list[Recording]], plan: str
+) -> dict[str, dict[str, list[Split]]]:
+    """The other datasets an affinity fit of ``plan`` may learn from besides its tuning
+    frames, keyed like :func:`tuning_sets`: for ``cv-*`` each dataset's fit also sees the
+    other datasets whole (never its own reported half); ``lodo`` and ``all`` use none."""
+    if plan in ("cv-first", "cv-second"):
+        return {name: {k: whole(v) for k, v in datasets.items() if k != name} for name in datasets}
+    return {key: {} for key in tuning_sets(datasets, plan)}
 
 
 # -- reporting -------------------------------------------------------------------------------
@@ -677,12 +870,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _tune_command(args: argparse.Namespace, datasets: dict[str, list[Recording]]) -> int:
     out: dict[str, Any] = {}
+    auxiliary = auxiliary_sets(datasets, args.tune)
     for key, tuning in tuning_sets(datasets, args.tune).items():
         print(f"fitting {key} ({args.method}, {args.tune})", file=sys.stderr, flush=True)
         labels = [s.label for splits in tuning.values() for s in splits]
         if args.method == "affinity":
-            model, value = fit_affinity(tuning, log=sys.stderr)
-            out[key] = {**asdict(model), "tuned_on": labels, "objective": value}
+            model, value = fit_affinity(tuning, auxiliary[key], log=sys.stderr)
+            helped = [s.label for splits in auxiliary[key].values() for s in splits]
+            model = replace(model, auxiliary=tuple(helped))
+            out[key] = {**model.as_dict(), "tuned_on": labels, "objective": value}
         elif args.method == "votes":
             rng = np.random.default_rng(args.seed)
             params, value = tune_votes(tuning, rng, args.budget, args.budget, log=sys.stderr)
