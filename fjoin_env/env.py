@@ -195,6 +195,7 @@ class JoinEnv(gym.Env):
         self.min_people_distance = math.inf
         self._obstacle_shapes()
         self.in_target_list = [float(g == scene.target_group) for g in scene.group_of]
+        self.people_index = list(range(scene.n_people))
         self._cache_constants()
         self._update_geometry()
         self.prev_spot_distance = self.spot_distance
@@ -336,7 +337,7 @@ class JoinEnv(gym.Env):
         self.spot_radii = [math.hypot(sx - cx, sy - cy) for sx, sy, _ in self.target_spots]
         self.target_formation = g.formation
         self.target_join_yaw = float(g.join_yaw)
-        self.target_radius = g.radius
+        self.target_slots = O.KnownGroup(g.formation, g.radius)
 
     def _update_geometry(self) -> None:
         """Derive, once per step, everything observations, rewards and info need."""
@@ -359,10 +360,11 @@ class JoinEnv(gym.Env):
         self.view_bin = viewing_bin(kind, self.view_angle)
         # People relative to the robot as plain floats: for a dozen people a list comprehension
         # beats numpy's per-call cost, and the observation reads them as floats anyway.
-        rel = [(px - x, py - y) for px, py in self.scene.positions.tolist()]
-        dist = [math.sqrt(dx * dx + dy * dy) for dx, dy in rel]
-        self.rel_people = rel
-        self.people_distance = dist
+        sqrt = math.sqrt
+        self.people_xy = people = self.scene.positions.tolist()
+        self.people_distance = dist = [
+            sqrt((px - x) * (px - x) + (py - y) * (py - y)) for px, py in people
+        ]
         self.n_personal = 0
         if dist:
             nearest_person = min(dist)
@@ -418,25 +420,23 @@ class JoinEnv(gym.Env):
         spot_x, spot_y, spot_yaw = self.nearest_spot
         sx, sy = spot_x - x, spot_y - y
         cx, cy = self.target_center[0] - x, self.target_center[1] - y
-        group = O.GroupEstimate(
-            spot=(sx * c + sy * s, -sx * s + sy * c),
-            spot_heading=wrap_angle(spot_yaw - yaw),
-            center=(cx * c + cy * s, -cx * s + cy * c),
-            radius=self.target_radius,
-            formation=self.target_formation,
-            view_bin=self.view_bin,
-            view_angle=self.view_angle,
-            confidence=1.0,
+        group = self.target_slots.values(
+            (sx * c + sy * s, -sx * s + sy * c),
+            wrap_angle(spot_yaw - yaw),
+            (cx * c + cy * s, -cx * s + cy * c),
+            self.view_bin,
+            self.view_angle,
         )
         people = []
         dist = self.people_distance
         if dist:
-            rel = self.rel_people
+            xy = self.people_xy
             body = self.scene.body_yaw.tolist()
             member = self.in_target_list
-            order = sorted(range(len(dist)), key=dist.__getitem__)
+            order = sorted(self.people_index, key=dist.__getitem__)
             for i in order[: O.N_PEOPLE]:
-                dx, dy = rel[i]
+                px, py = xy[i]
+                dx, dy = px - x, py - y
                 people.append((dx * c + dy * s, -dx * s + dy * c, body[i] - yaw, member[i]))
         points = []
         for px, py in self.obstacle_points(x, y):
@@ -444,7 +444,8 @@ class JoinEnv(gym.Env):
             points.append((dx * dx + dy * dy, dx * c + dy * s, -dx * s + dy * c))
         points.sort()
         obstacles = [(lx, ly) for _, lx, ly in points[: O.N_OBSTACLES]]
-        return O.encode(group, (self.drive.v, self.drive.w), people, obstacles, self.max_range)
+        speed = (self.drive.v, self.drive.w)
+        return O.encode_values(group, speed, people, obstacles, self.max_range)
 
     def _observe_ego(self) -> dict[str, np.ndarray]:
         frame = self.camera.render(self.scene, self.pose, self.time_s, self.np_random)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import functools
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,6 +82,7 @@ _FORMATION_INDEX = {name: i for i, name in enumerate(ALL_FORMATIONS)}
 _BIN_INDEX = {b: i for i, b in enumerate(VIEW_BINS_DEG)}
 _EMPTY_PERSON = [0.0] * PERSON_FIELDS
 _EMPTY_OBSTACLE = [0.0] * OBSTACLE_FIELDS
+_PACK_FLOAT32 = struct.Struct(f"={SIZE}f").pack
 
 
 @dataclass
@@ -111,7 +113,12 @@ def encode(
     Pure Python on purpose: with a few dozen numbers, one array conversion (and one clip into
     the space's bounds) at the end costs less than numpy's per-call overhead would.
     """
-    values = [0.0] * PEOPLE.start
+    return encode_values(group_values(group), speed, people, obstacles, max_range)
+
+
+def group_values(group: GroupEstimate | None) -> list[float]:
+    """The group slots (indices 0-23) of the vector observation, as a new list."""
+    values = [0.0] * VELOCITY.start
     if group is not None:
         if group.spot is not None:
             values[0], values[1] = group.spot
@@ -127,17 +134,73 @@ def encode(
         if group.view_bin is not None:
             values[VIEW_BIN.start + _BIN_INDEX[group.view_bin]] = 1.0
             values[VIEW_ANGLE] = group.view_angle / 90.0
-    values[VELOCITY.start], values[VELOCITY.start + 1] = speed
+    return values
+
+
+class KnownGroup:
+    """Group slots for a group known in full whose formation and radius stay fixed.
+
+    The oracle's target group over an episode: the one-hots, radius and confidence are filled
+    once, and each step only writes what moves in the robot frame. ``values`` gives what
+    :func:`group_values` gives for the same :class:`GroupEstimate` (both spot and centre known).
+    """
+
+    def __init__(self, formation: str, radius: float, confidence: float = 1.0) -> None:
+        self._template = group_values(
+            GroupEstimate((0.0, 0.0), 0.0, (0.0, 0.0), radius, formation, None, 0.0, confidence)
+        )
+
+    def values(
+        self,
+        spot: tuple[float, float],
+        spot_heading: float,
+        center: tuple[float, float],
+        view_bin: int,
+        view_angle: float,
+    ) -> list[float]:
+        """The group slots, as a new list (units as in :class:`GroupEstimate`)."""
+        values = self._template.copy()
+        values[0], values[1] = spot
+        values[2] = math.cos(spot_heading)
+        values[3] = math.sin(spot_heading)
+        values[4], values[5] = center
+        values[VIEW_BIN.start + _BIN_INDEX[view_bin]] = 1.0
+        values[VIEW_ANGLE] = view_angle / 90.0
+        return values
+
+
+def encode_values(
+    group: list[float],
+    speed: tuple[float, float],
+    people: list[tuple[float, float, float, float]],
+    obstacles: list[tuple[float, float]],
+    max_range: float,
+) -> np.ndarray:
+    """:func:`encode` from the group slots (:func:`group_values`, which this list becomes)."""
+    values = group
+    forward_speed, turn_rate = speed
+    values.append(forward_speed)
+    values.append(turn_rate)
+    cos, sin = math.cos, math.sin
     for x, y, yaw, member in people[:N_PEOPLE]:
-        values += (x, y, math.cos(yaw), math.sin(yaw), member, 1.0)
-    values += _EMPTY_PERSON * (N_PEOPLE - min(len(people), N_PEOPLE))
+        values += (x, y, cos(yaw), sin(yaw), member, 1.0)
+    if len(people) < N_PEOPLE:
+        values += _EMPTY_PERSON * (N_PEOPLE - len(people))
     for x, y in obstacles[:N_OBSTACLES]:
         values += (x, y, 1.0)
-    values += _EMPTY_OBSTACLE * (N_OBSTACLES - min(len(obstacles), N_OBSTACLES))
+    if len(obstacles) < N_OBSTACLES:
+        values += _EMPTY_OBSTACLE * (N_OBSTACLES - len(obstacles))
+    # Packed as float32 by struct (half the cost of np.array on a list of Python floats, and
+    # the same rounding); a value beyond float32's range makes pack raise, and np.array then
+    # gives what it always gave (inf, clipped below).
+    try:
+        out = np.frombuffer(bytearray(_PACK_FLOAT32(*values)), dtype=np.float32)
+    except OverflowError:
+        out = np.array(values, dtype=np.float32)
     # One clip into the space's bounds for all values: cheaper than one per value.
     low, high = _bounds(max_range)
-    out = np.array(values, dtype=np.float32)
-    return np.minimum(np.maximum(out, low, out=out), high, out=out)
+    np.maximum(out, low, out=out)
+    return np.minimum(out, high, out=out)
 
 
 @functools.lru_cache(maxsize=8)

@@ -54,7 +54,14 @@ class Crowd:
         self.max_head = float(cfg["max_head_offset"])
         self.head_rate = float(cfg["head_turn_rate"])
         self.change_rate = float(cfg["speaker_change_rate"])
-        self.walk_margin = float(cfg["radius"]) + 0.15  # [m] walkers keep off the walls
+        self.walk_margin = margin = float(cfg["radius"]) + 0.15  # [m] walkers keep off the walls
+        w, h = s.room_size
+        self.turn_back = (margin + 0.3, w - margin - 0.3, margin + 0.3, h - margin - 0.3)
+        # Single numbers are written through memoryviews of the scene's arrays: numpy's
+        # __setitem__ costs several times more per number.
+        self._positions = _writable_floats(s, "positions")
+        self._velocities = _writable_floats(s, "velocities")
+        self._body_yaw = _writable_floats(s, "body_yaw")
         accommodation = self.config["accommodation"]
         self.accommodate = bool(accommodation["enabled"])
         self.onset = float(accommodation["onset_distance"])
@@ -160,13 +167,14 @@ class Crowd:
         s = self.scene
         w, h = s.room_size
         margin = self.walk_margin
-        positions, velocities, body_yaw = s.positions, s.velocities, s.body_yaw
-        everyone = positions.tolist()
+        low_x, high_x, low_y, high_y = self.turn_back  # [m] walls ahead: turn back
+        positions, velocities, body_yaw = self._positions, self._velocities, self._body_yaw
+        everyone = s.positions.tolist()
         push_people, push_robot = 1.5 * dt, 6.0 * dt  # [m/s per m^-1] social-force gains
         push_range2 = PUSH_RANGE * PUSH_RANGE
         for i in self.walker_list:
             x, y = everyone[i]
-            vx, vy = velocities[i].tolist()
+            vx, vy = velocities[i, 0], velocities[i, 1]
             # Everyone else in index order, then the clutter (the order sums the pushes in).
             others = everyone[:i]
             others += everyone[i + 1 :]
@@ -175,32 +183,39 @@ class Crowd:
                     others += obstacle_points(x, y)
                     break
             for ox, oy in others:
-                dx, dy = x - ox, y - oy
-                d2 = dx * dx + dy * dy
-                if 1e-12 < d2 < push_range2:
-                    # Social-force-like push away from whoever is within 1.2 m, stronger when
-                    # closer.
-                    vx += push_people * dx / d2
-                    vy += push_people * dy / d2
+                dx = x - ox
+                # Farther than the range along x alone: too far (dx * dx >= 1.44 exactly).
+                if -PUSH_RANGE < dx < PUSH_RANGE:
+                    dy = y - oy
+                    d2 = dx * dx + dy * dy
+                    if 1e-12 < d2 < push_range2:
+                        # Social-force-like push away from whoever is within 1.2 m, stronger
+                        # when closer.
+                        vx += push_people * dx / d2
+                        vy += push_people * dy / d2
             # People give a moving robot a wide berth: a stronger, longer-range push.
             dx, dy = x - robot_x, y - robot_y
             d2 = dx * dx + dy * dy
             if 1e-12 < d2 < 4.0:
                 vx += push_robot * dx / d2
                 vy += push_robot * dy / d2
-            if (x < margin + 0.3 and vx < 0) or (x > w - margin - 0.3 and vx > 0):
+            if (x < low_x and vx < 0) or (x > high_x and vx > 0):
                 vx = -vx
-            if (y < margin + 0.3 and vy < 0) or (y > h - margin - 0.3 and vy > 0):
+            if (y < low_y and vy < 0) or (y > high_y and vy > 0):
                 vy = -vy
             speed = math.hypot(vx, vy)
             if speed > 1e-9:
                 scale = self.walker_speed[i] / speed
                 vx, vy = vx * scale, vy * scale
-            velocities[i] = vx, vy
-            positions[i] = (
-                min(max(x + vx * dt, margin), w - margin),
-                min(max(y + vy * dt, margin), h - margin),
-            )
+            velocities[i, 0] = vx
+            velocities[i, 1] = vy
+            # Kept inside the room: min(max(., margin), size - margin), as comparisons.
+            x += vx * dt
+            x = margin if x < margin else x
+            positions[i, 0] = w - margin if x > w - margin else x
+            y += vy * dt
+            y = margin if y < margin else y
+            positions[i, 1] = h - margin if y > h - margin else y
             body_yaw[i] = math.atan2(vy, vx)
         return self.walker_list.copy()
 
@@ -231,7 +246,8 @@ class Crowd:
                 scale = limit / dist
                 step_x, step_y = step_x * scale, step_y * scale
             x, y = px + step_x, py + step_y
-            positions[i] = x, y
+            self._positions[i, 0] = x
+            self._positions[i, 1] = y
             # Keep facing the o-space: turn by as much as the direction to its centre turned.
             body_yaw[i] += math.atan2(cy - y, cx - x) - math.atan2(cy - py, cx - px)
             moved.append(i)
@@ -252,3 +268,13 @@ class Crowd:
                 beside.append((i, hx, hy, float(away[0]), float(away[1])))
             self._beside_cache[key] = beside
         return beside
+
+
+def _writable_floats(scene: Scene, name: str) -> memoryview:
+    """A memoryview of one of the scene's arrays, made C-ordered float64 first if it is not."""
+    array = getattr(scene, name)
+    if array.dtype != np.float64 or not array.flags.c_contiguous or not array.flags.writeable:
+        # The crowd moves people in place: they need floats it can write.
+        array = np.array(array, dtype=np.float64)
+        setattr(scene, name, array)
+    return memoryview(array)
