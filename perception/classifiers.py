@@ -26,6 +26,11 @@ Probabilities: ``SVC(probability=...)`` is deprecated in scikit-learn 1.9, so wi
 ``ensemble=False``: calibrators fitted on cross-validated decision values, one final SVC), and
 ``predict_proba`` reads it. ``predict`` is the SVC's own decision in both cases.
 
+Mirror images (``mirror="formation" | "angle" | "joint"``): every training group also enters
+flipped left to right (:func:`perception.features.mirror_group`), with the label its mirror
+image has (:func:`mirror_label`). The cross-validation folds keep each group and its twin
+together, so no fold is scored on a twin of what it trained on.
+
 ``gamma_grid`` is given in multiples of ``1 / n_features`` (scikit-learn's ``"scale"`` on
 standardised features), so one grid fits every encoding.
 """
@@ -45,16 +50,39 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 from sklearn.utils.validation import check_is_fitted
 
-from perception.features import GroupLike, PoseFeatures
+from fjoin_env.formations import viewing_bin
+from perception.features import GroupLike, PoseFeatures, as_groups, mirror_group
 
 DEFAULT_C_GRID: tuple[float, ...] = (1.0, 10.0, 100.0)
 DEFAULT_GAMMA_GRID: tuple[float, ...] = (0.3, 1.0, 3.0)  # x 1 / n_features
 JOINT_SEPARATOR = "/"
+MIRRORS: tuple[str, ...] = ("formation", "angle", "joint")  # what the labels say
 
 
 def joint_label(formation: str, angle_bin: int) -> str:
     """The joint class name of a formation and a viewing-angle bin, e.g. ``"triangle/-30"``."""
     return f"{formation}{JOINT_SEPARATOR}{int(angle_bin)}"
+
+
+def mirror_label(label: Any, kind: str, formation: str | None = None) -> Any:
+    """The label of a group's mirror image.
+
+    ``kind`` says what ``label`` is: a ``"formation"`` (unchanged: every formation stays what it
+    is in a mirror), an ``"angle"`` bin of a group whose ``formation`` is given, or a
+    ``"joint"`` label. A viewing-angle bin keeps its value except for face-to-face, whose
+    folding (:func:`fjoin_env.formations.viewing_angle`) tells the two mirror views apart:
+    there the bin changes sign (and +90 folds back onto -90).
+    """
+    if kind == "formation":
+        return label
+    if kind == "angle":
+        if formation is None:
+            raise ValueError("mirroring an angle label needs the group's formation")
+        return viewing_bin(formation, -int(label)) if formation == "face-to-face" else label
+    if kind == "joint":
+        name, angle = split_joint_label(label)
+        return joint_label(name, viewing_bin(name, -angle)) if name == "face-to-face" else label
+    raise ValueError(f"unknown label kind {kind!r}; choose one of {MIRRORS}")
 
 
 def split_joint_label(label: str) -> tuple[str, int]:
@@ -75,6 +103,8 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
     gamma_grid : values of gamma searched, in multiples of ``1 / n_features``.
     cv : stratified folds of the search (and of the calibration).
     calibrate : also fit ``CalibratedClassifierCV`` so that ``predict_proba`` works.
+    mirror : train on every group's mirror image too, with labels of this kind
+        (``"formation"``, ``"angle"``, ``"joint"``, see :func:`mirror_label`); ``None``: not.
     n_jobs : workers of the grid search.
     random_state : seed of the fold shuffling.
     """
@@ -86,6 +116,7 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
         gamma_grid: Sequence[float] = DEFAULT_GAMMA_GRID,
         cv: int = 3,
         calibrate: bool = True,
+        mirror: str | None = None,
         n_jobs: int | None = None,
         random_state: int = 0,
     ) -> None:
@@ -94,6 +125,7 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
         self.gamma_grid = gamma_grid
         self.cv = cv
         self.calibrate = calibrate
+        self.mirror = mirror
         self.n_jobs = n_jobs
         self.random_state = random_state
 
@@ -121,7 +153,22 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
             "svc__C": [float(c) for c in self.C_grid],
             "svc__gamma": [float(g) / n_features for g in self.gamma_grid],
         }
-        splitter = StratifiedKFold(folds, shuffle=True, random_state=self.random_state)
+        splitter: Any = StratifiedKFold(folds, shuffle=True, random_state=self.random_state)
+        if self.mirror is not None:
+            groups = as_groups(X)
+            twins = [mirror_group(g) for g in groups]
+            mirrored = [
+                mirror_label(label, self.mirror, g.formation)
+                for label, g in zip(labels.tolist(), groups, strict=True)
+            ]
+            # Each fold holds a group and its twin on the same side.
+            n = len(Z)
+            splitter = [
+                (np.concatenate([train, train + n]), np.concatenate([test, test + n]))
+                for train, test in splitter.split(Z, labels)
+            ]
+            Z = np.vstack([Z, self.features_.transform(twins)])
+            labels = np.concatenate([labels, np.asarray(mirrored)])
         search = GridSearchCV(
             _numeric_pipeline(),
             grid,
@@ -182,6 +229,10 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
             self._compiled = compiled
         return compiled
 
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        state.setdefault("mirror", None)  # model files from before mirror training
+        super().__setstate__(state)
+
     def __getstate__(self) -> dict[str, Any]:
         # The compiled predictor is a cache of arrays the SVC already holds: never saved.
         state = super().__getstate__()
@@ -208,6 +259,8 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
             raise ValueError(f"gamma_grid must be non-empty and positive, got {self.gamma_grid}")
         if int(self.cv) < 2:
             raise ValueError(f"cv must be at least 2, got {self.cv}")
+        if self.mirror is not None and self.mirror not in MIRRORS:
+            raise ValueError(f"mirror must be None or one of {MIRRORS}, got {self.mirror!r}")
 
 
 class CompiledRBF:

@@ -62,6 +62,7 @@ from perception.features import (
     clean_keypoints,
     confidence_label,
     group_box,
+    mirror_keypoints,
     pose_descriptors,
     pose_geometry,
 )
@@ -299,6 +300,10 @@ class GroupOutlierCRF(BaseEstimator):
     image_size : (width, height) [px] of sequences given as arrays.
     orientation : a fitted OrientationRegressor (in ``sklearn.frozen.FrozenEstimator``), needed
         by the geometric feature set.
+    ground : a fitted GroundRegressor (in a ``FrozenEstimator``) for the geometric feature
+        set's ground positions; ``None``: the ground-plane estimate.
+    mirror : also train on every sequence's mirror image (poses flipped left to right,
+        :func:`perception.features.mirror_keypoints`, the labels reversed with them).
     """
 
     def __init__(
@@ -310,6 +315,8 @@ class GroupOutlierCRF(BaseEstimator):
         all_possible_transitions: bool = True,
         image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE,
         orientation: Any = None,
+        ground: Any = None,
+        mirror: bool = False,
     ) -> None:
         self.feature_set = feature_set
         self.c1 = c1
@@ -318,6 +325,8 @@ class GroupOutlierCRF(BaseEstimator):
         self.all_possible_transitions = all_possible_transitions
         self.image_size = image_size
         self.orientation = orientation
+        self.ground = ground
+        self.mirror = mirror
 
     # -- scikit-learn API --------------------------------------------------------------------
     def fit(self, X: Sequence[Sequence_], y: Sequence[Sequence[Any]]) -> GroupOutlierCRF:
@@ -327,6 +336,16 @@ class GroupOutlierCRF(BaseEstimator):
         self._check_params()
         feats, lengths = self._featurise(X)
         labels = _check_labels(y, lengths)
+        if self.mirror:
+            # The mirror image: each frame flipped, its people (and labels) right to left.
+            size = (int(self.image_size[0]), int(self.image_size[1]))
+            flipped = [
+                Group(mirror_keypoints(kp, image_size), image_size)
+                for kp, image_size in (_as_sequence(item, size) for item in X)
+            ]
+            twin_feats, _ = self._featurise(flipped)
+            feats = feats + twin_feats
+            labels = labels + [seq[::-1] for seq in labels]
         pairs = [(f, lab) for f, lab in zip(feats, labels, strict=True) if f]
         if not pairs:
             raise ValueError("GroupOutlierCRF.fit needs at least one non-empty sequence")
@@ -413,7 +432,7 @@ class GroupOutlierCRF(BaseEstimator):
             if not idx:
                 continue
             allkp = np.concatenate([seqs[k][0] for k in idx])
-            ground, yaw = pose_geometry(allkp, size, self.orientation)
+            ground, yaw = pose_geometry(allkp, size, self.orientation, ground_model=self.ground)
             at = 0
             for k in idx:
                 n = len(seqs[k][0])

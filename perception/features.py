@@ -28,6 +28,19 @@ classifier's extra input in the paper).
 read of raw coordinates cannot form but that say which way a person faces (see
 :func:`pose_descriptors`), and two group descriptors (people seen, box aspect). It is measured
 against the paper's encoding by ``fjoin train perception``.
+
+``encoding="geometric"`` keeps the slot layout but replaces the raw coordinates and labels by
+what they say about the floor: each person's ground position (:func:`estimate_ground`, the
+ground plane and the camera height) and body yaw (a fitted :class:`OrientationRegressor`, the
+``orientation`` parameter) as offsets from the members' centroid, facing, facing against the
+direction to the centroid and distance from it (``N_GEOMETRY``), plus the descriptors, the two
+group descriptors and, for each pair of slots, the turn between their facings and their
+distance. ``encoding="geometric_view"`` adds eight cues of how the camera sees the group as a
+whole (:func:`group_view`): the camera's bearing from the centroid against the members' mean
+facing - what the paper's viewing angle measures - and the line through the members.
+
+Mirror images: a horizontally flipped group (:func:`mirror_group`) is as likely as the
+original, which doubles training data for free (``SVMClassifier(mirror=...)``).
 """
 
 from __future__ import annotations
@@ -42,17 +55,30 @@ from sklearn.base import BaseEstimator, RegressorMixin, TransformerMixin
 from sklearn.utils.validation import check_is_fitted
 
 from fjoin_env.formations import PAPER_FORMATIONS
-from perception.keypoints import KEYPOINT_INDEX, N_KEYPOINTS, Detections, Pose, sort_left_to_right
+from perception.keypoints import (
+    COCO_KEYPOINTS,
+    KEYPOINT_INDEX,
+    N_KEYPOINTS,
+    Detections,
+    Pose,
+    sort_left_to_right,
+)
 
 CONFIDENCE_LABELS: tuple[str, ...] = ("low", "medium", "high", "very_high")
 CONFIDENCE_EDGES: tuple[float, ...] = (0.25, 0.5, 0.75)  # upper edges of low, medium, high
 DEFAULT_IMAGE_SIZE: tuple[int, int] = (640, 480)  # (width, height) [px], the ego camera's default
 COORD_CLIP = 3.0  # [group box heights] normalised coordinates are clipped to +-this
-ENCODINGS: tuple[str, ...] = ("paper", "extended", "geometric")
+ENCODINGS: tuple[str, ...] = ("paper", "extended", "geometric", "geometric_view")
+GEOMETRIC_ENCODINGS: tuple[str, ...] = ("geometric", "geometric_view")  # need a regressor
 LABEL_ENCODINGS: tuple[str, ...] = ("onehot", "ordinal")
 N_DESCRIPTORS = 8  # per-person orientation descriptors of the extended encoding
+SINGLE_POSE_WIDTH = N_KEYPOINTS * 6 + N_DESCRIPTORS  # columns of single_pose_encoding
 _LABEL_CODES = np.arange(len(CONFIDENCE_LABELS))
 N_GEOMETRY = 7  # per-person ground-plane features of the geometric encoding
+_VIEW_NAMES = (
+    "view_cos", "view_sin", "view_fold", "facing_agreement",
+    "line_cos2", "line_sin2", "span", "range",
+)  # fmt: skip
 _PAIRS = ((0, 1), (0, 2), (1, 2))
 _PAIR_FIRST = np.array([a for a, _ in _PAIRS])
 _PAIR_SECOND = np.array([b for _, b in _PAIRS])
@@ -66,6 +92,13 @@ _NOSE, _L_EYE, _R_EYE = (
 _L_EAR, _R_EAR = KEYPOINT_INDEX["left_ear"], KEYPOINT_INDEX["right_ear"]
 _L_SHO, _R_SHO = KEYPOINT_INDEX["left_shoulder"], KEYPOINT_INDEX["right_shoulder"]
 _L_HIP, _R_HIP = KEYPOINT_INDEX["left_hip"], KEYPOINT_INDEX["right_hip"]
+# Each keypoint's mirror twin: left_x <-> right_x, the nose itself.
+_MIRROR = np.array(
+    [
+        KEYPOINT_INDEX[name.replace("left_", "@").replace("right_", "left_").replace("@", "right_")]
+        for name in COCO_KEYPOINTS
+    ]
+)
 
 
 @dataclass(frozen=True)
@@ -79,6 +112,10 @@ class Group:
     # it, when the caller already has it (the Perceiver does): the geometric encoding then
     # skips the regressor. It must be that regressor's output, or the encoding changes.
     view_yaw: np.ndarray | None = None
+    # Each pose's single_pose_encoding row, when the caller already has it (the Perceiver
+    # does, for the orientation regressor): the encodings then reuse it. It must be that
+    # function's output for these keypoints.
+    pose_encoding: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         kp = np.asarray(self.keypoints, dtype=np.float64)
@@ -98,6 +135,14 @@ class Group:
             if len(view_yaw) != len(kp):
                 raise ValueError(f"{len(kp)} poses but {len(view_yaw)} view yaws")
             object.__setattr__(self, "view_yaw", view_yaw)
+        if self.pose_encoding is not None:
+            encoding = np.asarray(self.pose_encoding, dtype=np.float64)
+            if encoding.shape != (len(kp), SINGLE_POSE_WIDTH):
+                raise ValueError(
+                    f"pose_encoding must be ({len(kp)}, {SINGLE_POSE_WIDTH}) for {len(kp)} poses, "
+                    f"got {encoding.shape}"
+                )
+            object.__setattr__(self, "pose_encoding", encoding)
 
     def __len__(self) -> int:
         return len(self.keypoints)
@@ -120,7 +165,7 @@ def as_group(
     if isinstance(item, Group):
         if formation is None:
             return item
-        return Group(item.keypoints, item.image_size, formation, item.view_yaw)
+        return Group(item.keypoints, item.image_size, formation, item.view_yaw, item.pose_encoding)
     if isinstance(item, Detections):
         return Group(item.array(), tuple(item.image_size), formation)
     if isinstance(item, np.ndarray):
@@ -303,6 +348,13 @@ def _pose_boxes(kp: np.ndarray, min_score: float = CONFIDENCE_EDGES[0]) -> np.nd
     return np.concatenate([lo, hi], axis=1)
 
 
+def _known(groups: list[Group], slots: list[np.ndarray], name: str) -> np.ndarray | None:
+    # A per-pose cache (view_yaw, pose_encoding) of the kept poses, if every group has it.
+    if not groups or any(getattr(g, name) is None for g in groups):
+        return None
+    return np.concatenate([getattr(g, name)[k] for g, k in zip(groups, slots, strict=True)])
+
+
 def _select_slots(kp: np.ndarray, max_people: int) -> np.ndarray:
     # Keep the best-seen people, then restore left-to-right order (input order).
     return kp[_slot_indices(kp, max_people)]
@@ -332,6 +384,8 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
         ``sklearn.frozen.FrozenEstimator`` so that ``clone`` keeps it fitted); the geometric
         encoding needs it.
     camera : the camera of the ground-plane estimate (default :class:`GroundCamera`).
+    ground : a fitted :class:`GroundRegressor` (in a ``FrozenEstimator``) for the geometric
+        encodings' ground positions; ``None``: the ground-plane estimate.
     """
 
     def __init__(
@@ -343,6 +397,7 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
         formations: tuple[str, ...] = PAPER_FORMATIONS,
         orientation: Any = None,
         camera: GroundCamera | None = None,
+        ground: Any = None,
     ) -> None:
         self.encoding = encoding
         self.max_people = max_people
@@ -351,6 +406,7 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
         self.formations = formations
         self.orientation = orientation
         self.camera = camera
+        self.ground = ground
 
     def _check_params(self) -> None:
         if self.encoding not in ENCODINGS:
@@ -363,9 +419,10 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
             raise ValueError(f"max_people must be a positive int, got {self.max_people!r}")
         if self.formation_feature and not self.formations:
             raise ValueError("formation_feature=True needs a non-empty formations tuple")
-        if self.encoding == "geometric" and self.orientation is None:
+        if self._geometric() and self.orientation is None:
             raise ValueError(
-                "encoding='geometric' needs orientation=FrozenEstimator(OrientationRegressor)"
+                f"encoding={self.encoding!r} needs "
+                "orientation=FrozenEstimator(OrientationRegressor)"
             )
 
     def fit(self, X: Sequence[GroupLike], y: Any = None) -> PoseFeatures:
@@ -392,20 +449,18 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
             clean_keypoints(np.concatenate(kept)) if sum(sizes) else np.zeros((0, N_KEYPOINTS, 3))
         )
         per_pose: dict[str, np.ndarray] = {}
+        encoding = _known(groups, slots, "pose_encoding")
         if self._raw():
             per_pose["labels"] = confidence_label(allkp[..., 2])
         if self.encoding != "paper":
-            per_pose["descriptors"] = _descriptors(allkp)
-            per_pose["boxes"] = _pose_boxes(allkp)
-        if self.encoding == "geometric":
-            known = all(g.view_yaw is not None for g in groups)
-            view_yaw = (
-                np.concatenate([g.view_yaw[k] for g, k in zip(groups, slots, strict=True)])
-                if known and groups
-                else None
+            # single_pose_encoding ends with the descriptors of the same cleaned keypoints.
+            per_pose["descriptors"] = (
+                _descriptors(allkp) if encoding is None else encoding[:, -N_DESCRIPTORS:]
             )
+            per_pose["boxes"] = _pose_boxes(allkp)
+        if self._geometric():
             per_pose["ground"], per_pose["yaw"] = self._pose_geometry(
-                allkp, groups, sizes, view_yaw
+                allkp, groups, sizes, _known(groups, slots, "view_yaw"), encoding
             )
         at = 0
         for row, (group, n) in enumerate(zip(groups, sizes, strict=True)):
@@ -420,11 +475,14 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
         groups: list[Group],
         sizes: list[int],
         view_yaw: np.ndarray | None,
+        encoding: np.ndarray | None,
     ) -> tuple[np.ndarray, np.ndarray]:
         # One regressor call for every pose of every group when they share an image size.
         if len({g.image_size for g in groups}) <= 1:
             size = groups[0].image_size if groups else DEFAULT_IMAGE_SIZE
-            return pose_geometry(allkp, size, self.orientation, self.camera, view_yaw)
+            return pose_geometry(
+                allkp, size, self.orientation, self.camera, view_yaw, self.ground, encoding
+            )
         ground, yaw, at = np.zeros((len(allkp), 2)), np.zeros(len(allkp)), 0
         for g, n in zip(groups, sizes, strict=True):
             ground[at : at + n], yaw[at : at + n] = pose_geometry(
@@ -433,9 +491,15 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
                 self.orientation,
                 self.camera,
                 None if view_yaw is None else view_yaw[at : at + n],
+                self.ground,
+                None if encoding is None else encoding[at : at + n],
             )
             at += n
         return ground, yaw
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        state.setdefault("ground", None)  # model files from before the ground regressor
+        super().__setstate__(state)
 
     def get_feature_names_out(self, input_features: Any = None) -> np.ndarray:
         check_is_fitted(self, "feature_names_")
@@ -443,14 +507,17 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
 
     # -- encoding ----------------------------------------------------------------------------
     def _raw(self) -> bool:
-        # The geometric encoding replaces the raw keypoints by what they say about the floor.
-        return self.encoding != "geometric"
+        # The geometric encodings replace the raw keypoints by what they say about the floor.
+        return not self._geometric()
+
+    def _geometric(self) -> bool:
+        return self.encoding in GEOMETRIC_ENCODINGS
 
     def _slot_width(self) -> int:
         labels = 4 if self.label_encoding == "onehot" else 1
         raw = 2 * N_KEYPOINTS + labels * N_KEYPOINTS if self._raw() else 0
         extra = N_DESCRIPTORS + 1 if self.encoding != "paper" else 0
-        extra += N_GEOMETRY if self.encoding == "geometric" else 0
+        extra += N_GEOMETRY if self._geometric() else 0
         return 1 + raw + extra
 
     def _feature_names(self) -> list[str]:
@@ -470,12 +537,14 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
                 names += [f"{p}_k{k}_label" for k in range(N_KEYPOINTS)]
             if self.encoding != "paper":
                 names += [f"{p}_desc{d}" for d in range(N_DESCRIPTORS)] + [f"{p}_rel_height"]
-            if self.encoding == "geometric":
+            if self._geometric():
                 names += [f"{p}_{g}" for g in _GEOMETRY_NAMES]
         if self.encoding != "paper":
             names += ["group_people", "group_aspect"]
-        if self.encoding == "geometric":
+        if self._geometric():
             names += [f"pair{a}{b}_{q}" for a, b in _PAIRS for q in ("cos", "sin", "dist")]
+        if self.encoding == "geometric_view":
+            names += list(_VIEW_NAMES)
         if self.formation_feature:
             names += [f"formation_{f}" for f in self.formations]
         return names
@@ -489,7 +558,7 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
         slots = row[: int(self.max_people) * self._slot_width()].reshape(int(self.max_people), -1)
         box = _group_box(kp)
         box_h = max(box[3] - box[1], 1.0)
-        geo = (per_pose["ground"], per_pose["yaw"]) if self.encoding == "geometric" else None
+        geo = (per_pose["ground"], per_pose["yaw"]) if self._geometric() else None
         geometry, pairs = self._geometry(kp, geo)
         if n:
             slots[:n, 0] = 1.0
@@ -513,16 +582,20 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
                 boxes = per_pose["boxes"]
                 slots[:n, at + N_DESCRIPTORS] = (boxes[:, 3] - boxes[:, 1]) / box_h
                 at += N_DESCRIPTORS + 1
-            if self.encoding == "geometric":
+            if self._geometric():
                 slots[:n, at : at + N_GEOMETRY] = geometry
         at = slots.size
         if self.encoding != "paper":
             aspect = (box[2] - box[0]) / box_h if n else 0.0
             row[at : at + 2] = (len(group.keypoints) / self.max_people, aspect)
             at += 2
-        if self.encoding == "geometric":
+        if self._geometric():
             row[at : at + len(pairs)] = pairs
             at += len(pairs)
+        if self.encoding == "geometric_view" and n:
+            row[at : at + len(_VIEW_NAMES)] = group_view(per_pose["ground"], per_pose["yaw"])
+        if self.encoding == "geometric_view":
+            at += len(_VIEW_NAMES)
         if self.formation_feature:
             row[at : at + len(self.formations)] = self._formation_onehot(group.formation)
 
@@ -533,7 +606,7 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
         # shape: offsets from the members' centroid, facing against the direction to it, and
         # for every pair the angle between their facings and their distance.
         pairs = np.zeros(3 * len(_PAIRS))
-        if self.encoding != "geometric" or len(kp) == 0 or geo is None:
+        if not self._geometric() or len(kp) == 0 or geo is None:
             return np.zeros((len(kp), N_GEOMETRY)), pairs
         ground, yaw = geo
         n = len(kp)
@@ -569,6 +642,66 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
         onehot = np.zeros(len(self.formations))
         onehot[list(self.formations).index(formation)] = 1.0
         return onehot
+
+
+def group_view(ground: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """How the camera (at the robot frame's origin) sees a group as a whole: ``(8,)``.
+
+    The paper's viewing angle is the camera's bearing from the o-space centre against the
+    group's joining direction, and for every paper formation but face-to-face the members'
+    mean facing points that way; so from the members' ground positions ``(n, 2)`` and yaws
+    ``(n,)``: cosine and sine of ``rel`` = (bearing of the camera from the members' centroid)
+    - (direction of their mean facing), ``|rel| / pi`` (the fold the labels use), the mean
+    facing's length (near 1 side by side, near 0 face to face), for face-to-face pairs the
+    line through the two members farthest apart against the bearing (cosine and sine of twice
+    the angle: a line has no direction), their distance [m], and the centroid's range [m].
+    """
+    n = len(ground)
+    centre = _add(ground, axis=0) / n
+    to_camera = np.arctan2(-centre[1], -centre[0])
+    cos_sum, sin_sum = _add(np.cos(yaw)), _add(np.sin(yaw))
+    rel = np.angle(np.exp(1j * (to_camera - np.arctan2(sin_sum, cos_sum))))
+    line2, span = 0.0, 0.0
+    if n >= 2:
+        apart = ground[:, None, :] - ground[None, :, :]
+        i, j = divmod(int(np.argmax(_add(apart * apart, axis=2))), n)
+        v = apart[i, j]
+        line2 = 2.0 * (to_camera - np.arctan2(v[1], v[0]))
+        span = float(np.hypot(v[0], v[1]))
+    return np.array(
+        [
+            np.cos(rel),
+            np.sin(rel),
+            abs(rel) / np.pi,
+            np.hypot(cos_sum, sin_sum) / n,
+            np.cos(line2),
+            np.sin(line2),
+            span,
+            np.hypot(centre[0], centre[1]),
+        ]
+    )
+
+
+def mirror_keypoints(keypoints: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:
+    """Poses ``(n, 17, 3)`` as the horizontally flipped image shows them, still left to right.
+
+    ``x -> width - x`` (the optical centre stays put), each left keypoint trades places with
+    its right twin (a person's left shows where their right did), and the order of the people
+    reverses. A mirrored group is as likely as the original; its viewing angle keeps its bin
+    for every paper formation but face-to-face, whose bins change sign
+    (:func:`perception.classifiers.mirror_label`).
+    """
+    kp = np.asarray(keypoints, dtype=np.float64).reshape(-1, N_KEYPOINTS, 3)[::-1][:, _MIRROR]
+    kp = kp.copy()
+    kp[..., 0] = float(image_size[0]) - kp[..., 0]
+    return kp
+
+
+def mirror_group(group: GroupLike) -> Group:
+    """:func:`mirror_keypoints` of a group (formation kept; known view yaws change sign)."""
+    g = as_group(group)
+    view_yaw = None if g.view_yaw is None else -g.view_yaw[::-1]
+    return Group(mirror_keypoints(g.keypoints, g.image_size), g.image_size, g.formation, view_yaw)
 
 
 def with_formations(groups: Sequence[GroupLike], formations: Sequence[str]) -> list[Group]:
@@ -682,22 +815,34 @@ def pose_geometry(
     orientation: Any,
     camera: GroundCamera | None = None,
     view_yaw: np.ndarray | None = None,
+    ground_model: Any = None,
+    pose_encoding: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Ground positions ``(n, 2)`` [m] and body yaws ``(n,)`` [rad], robot frame, of poses.
 
-    Positions from :func:`estimate_ground` (NaN -> 0), yaws from a fitted
-    :class:`OrientationRegressor` (``orientation``) and each person's bearing; ``view_yaw``,
-    when given, is that regressor's output already computed (it is then not called).
+    Positions from a fitted :class:`GroundRegressor` (``ground_model``), without one from
+    :func:`estimate_ground` (NaN -> 0); yaws from a fitted :class:`OrientationRegressor`
+    (``orientation``) and each person's bearing; ``view_yaw``, when given, is that
+    regressor's output already computed (it is then not called), ``pose_encoding`` the poses'
+    :func:`single_pose_encoding` (both regressors' input), likewise.
     """
     kp = np.asarray(keypoints, dtype=np.float64).reshape(-1, N_KEYPOINTS, 3)
     if len(kp) == 0:
         return np.zeros((0, 2)), np.zeros(0)
-    ground = estimate_ground(kp, image_size, camera or GroundCamera())
+    if ground_model is not None:
+        ground = ground_model.predict(kp, image_size, pose_encoding)
+    else:
+        ground = estimate_ground(kp, image_size, camera or GroundCamera())
     ground = np.where(np.isnan(ground), 0.0, ground)  # as np.nan_to_num(nan=0.0) ...
     if not np.logical_and.reduce(np.isfinite(ground), axis=None):
         ground = np.nan_to_num(ground)  # ... which also clamps infinities
     bearing = np.arctan2(ground[:, 1], ground[:, 0])
-    relative = orientation.predict(kp) if view_yaw is None else np.asarray(view_yaw, float)
+    if view_yaw is not None:
+        relative = np.asarray(view_yaw, dtype=np.float64)
+    elif pose_encoding is not None:
+        relative = orientation.predict_encoded(pose_encoding)
+    else:
+        relative = orientation.predict(kp)
     yaw = np.angle(np.exp(1j * (relative + bearing + np.pi)))
     return ground, yaw
 
@@ -768,16 +913,14 @@ class OrientationRegressor(RegressorMixin, BaseEstimator):
         check_is_fitted(self, "mlp_")
         if len(X) == 0:
             return np.zeros(0)
-        # The fitted scaler and network applied directly: scikit-learn's input validation
-        # costs milliseconds per call, far more than the arithmetic for a frame's few people.
-        if self.mlp_.activation != "relu" or self.mlp_.out_activation_ != "identity":
-            cs = self.mlp_.predict(self.scaler_.transform(single_pose_encoding(X))).reshape(-1, 2)
-            return np.arctan2(cs[:, 1], cs[:, 0])
-        z = (single_pose_encoding(X) - self.scaler_.mean_) / self.scaler_.scale_
-        for k, (w, b) in enumerate(zip(self.mlp_.coefs_, self.mlp_.intercepts_, strict=True)):
-            z = z @ w + b
-            if k < len(self.mlp_.coefs_) - 1:
-                z = np.maximum(z, 0.0)  # relu, MLPRegressor's default hidden activation
+        return self.predict_encoded(single_pose_encoding(X))
+
+    def predict_encoded(self, Z: np.ndarray) -> np.ndarray:
+        """:meth:`predict` of poses already encoded by :func:`single_pose_encoding`."""
+        check_is_fitted(self, "mlp_")
+        if len(Z) == 0:
+            return np.zeros(0)
+        z = _mlp_forward(self.scaler_, self.mlp_, np.asarray(Z, dtype=np.float64))
         return np.arctan2(z[:, 1], z[:, 0])
 
     def predict_yaw(self, X: np.ndarray, ground_xy: np.ndarray) -> np.ndarray:
@@ -790,3 +933,130 @@ def view_relative_yaw(body_yaw: np.ndarray, ground_xy: np.ndarray) -> np.ndarray
     """Robot-frame yaw [rad] -> yaw relative to facing the camera (0 = facing it)."""
     bearing = np.arctan2(ground_xy[:, 1], ground_xy[:, 0])
     return np.angle(np.exp(1j * (np.asarray(body_yaw) - bearing - np.pi)))
+
+
+def _mlp_forward(scaler: Any, mlp: Any, Z: np.ndarray) -> np.ndarray:
+    # A fitted StandardScaler and MLPRegressor applied directly: scikit-learn's input
+    # validation costs milliseconds per call, far more than the arithmetic for a few people.
+    if mlp.activation != "relu" or mlp.out_activation_ != "identity":
+        return mlp.predict(scaler.transform(Z)).reshape(len(Z), -1)
+    z = (Z - scaler.mean_) / scaler.scale_
+    for k, (w, b) in enumerate(zip(mlp.coefs_, mlp.intercepts_, strict=True)):
+        z = z @ w + b
+        if k < len(mlp.coefs_) - 1:
+            z = np.maximum(z, 0.0)  # relu, MLPRegressor's default hidden activation
+    return z
+
+
+def ground_encoding(
+    keypoints: np.ndarray,
+    image_size: tuple[int, int],
+    camera: GroundCamera | None = None,
+    pose_encoding: np.ndarray | None = None,
+) -> np.ndarray:
+    """Poses ``(n, 17, 3)`` -> the input of :class:`GroundRegressor`, ``(n, 150)``:
+    :func:`single_pose_encoding` (the pose's shape, in its own box), where the pose is in the
+    image (its box and every keypoint, divided by the image's width and height) and the
+    ground-plane estimate (:func:`estimate_ground`) as log range and bearing.
+    ``pose_encoding``: the poses' single_pose_encoding when already computed."""
+    kp = clean_keypoints(np.asarray(keypoints).reshape(-1, N_KEYPOINTS, 3))
+    n = len(kp)
+    width, height = (float(v) for v in image_size)
+    if n == 0:
+        return np.zeros((0, N_KEYPOINTS * 8 + N_DESCRIPTORS + 6))
+    plane = _estimate_ground(kp, image_size, camera or GroundCamera(), 0.5)
+    plane = np.where(np.isnan(plane), 0.0, plane)
+    reach = np.maximum(np.hypot(plane[:, 0], plane[:, 1]), 0.3)
+    return np.concatenate(
+        [
+            single_pose_encoding(kp) if pose_encoding is None else pose_encoding,
+            _pose_boxes(kp) / np.array([width, height, width, height]),
+            np.log(reach)[:, None],
+            np.arctan2(plane[:, 1], plane[:, 0])[:, None],
+            kp[..., 0] / width,
+            kp[..., 1] / height,
+        ],
+        axis=1,
+    )
+
+
+class GroundRegressor(RegressorMixin, BaseEstimator):
+    """Where a person stands, from their keypoints alone: a small MLP on :func:`ground_encoding`.
+
+    :func:`estimate_ground` reads the distance from the keypoints' heights and the camera's
+    height and pitch, which a crouch, a hidden ankle or a table in front throws off; this
+    regressor learns the range (as its logarithm) and the bearing from the whole pose, its place
+    in the image and that estimate, on simulated poses with known ground positions. It is
+    trained for one camera and image size (``camera``, ``image_size``) and refuses others.
+    """
+
+    def __init__(
+        self,
+        hidden: tuple[int, ...] = (64, 32),
+        alpha: float = 1e-3,
+        max_iter: int = 300,
+        image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE,
+        camera: GroundCamera | None = None,
+        random_state: int = 0,
+    ) -> None:
+        self.hidden = hidden
+        self.alpha = alpha
+        self.max_iter = max_iter
+        self.image_size = image_size
+        self.camera = camera
+        self.random_state = random_state
+
+    def fit(self, X: np.ndarray, y: np.ndarray) -> GroundRegressor:
+        """``X`` poses ``(n, 17, 3)``, ``y`` their ground positions ``(n, 2)`` [m], robot frame."""
+        from sklearn.neural_network import MLPRegressor
+        from sklearn.preprocessing import StandardScaler
+
+        Z = ground_encoding(X, self._size(), self.camera)
+        xy = np.asarray(y, dtype=float).reshape(-1, 2)
+        if len(xy) != len(Z):
+            raise ValueError(f"{len(Z)} poses but {len(xy)} ground positions")
+        reach = np.hypot(xy[:, 0], xy[:, 1])
+        if not (np.isfinite(xy).all() and (reach > 0.0).all()):
+            raise ValueError("GroundRegressor.fit: ground positions must be finite and not 0")
+        self.scaler_ = StandardScaler().fit(Z)
+        self.mlp_ = MLPRegressor(
+            hidden_layer_sizes=tuple(self.hidden),
+            alpha=self.alpha,
+            max_iter=int(self.max_iter),
+            random_state=self.random_state,
+            early_stopping=True,
+            n_iter_no_change=15,
+        ).fit(
+            self.scaler_.transform(Z),
+            np.column_stack([np.log(reach), np.arctan2(xy[:, 1], xy[:, 0])]),
+        )
+        return self
+
+    def predict(
+        self,
+        X: np.ndarray,
+        image_size: tuple[int, int] | None = None,
+        pose_encoding: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Ground positions ``(n, 2)`` [m]; NaN for a pose with no scored keypoint.
+
+        ``image_size`` (checked against the training one) and ``pose_encoding`` (the poses'
+        :func:`single_pose_encoding`, when already computed) are optional."""
+        check_is_fitted(self, "mlp_")
+        if image_size is not None and tuple(int(v) for v in image_size) != self._size():
+            raise ValueError(
+                f"this GroundRegressor was trained on {self._size()} images, "
+                f"not {tuple(image_size)}"
+            )
+        kp = np.asarray(X, dtype=np.float64).reshape(-1, N_KEYPOINTS, 3)
+        if len(kp) == 0:
+            return np.zeros((0, 2))
+        encoded = ground_encoding(kp, self._size(), self.camera, pose_encoding)
+        out = _mlp_forward(self.scaler_, self.mlp_, encoded)
+        xy = np.exp(out[:, 0:1]) * np.column_stack([np.cos(out[:, 1]), np.sin(out[:, 1])])
+        seen = _any(np.nan_to_num(kp[..., 2]) > 0.0, axis=1)
+        return np.where(seen[:, None], xy, np.nan)
+
+    def _size(self) -> tuple[int, int]:
+        width, height = (int(v) for v in self.image_size)
+        return width, height

@@ -84,6 +84,9 @@ class PersonEstimate:
     # [rad] the learned facing relative to the line of sight (0: facing the camera), as the
     # orientation regressor gave it; None when the geometric rules decided the facing.
     view_yaw: float | None = None
+    # The pose's perception.features.single_pose_encoding (the regressor's input), kept for
+    # the classifiers that read the same encoding; None without the learned facing.
+    pose_encoding: np.ndarray | None = None
 
 
 _SOURCE_WEIGHT = {"depth": 1.0, "ankles": 0.8, "hips": 0.5}  # confidence of each position source
@@ -171,9 +174,17 @@ class GroundProjector:
         keep = [i for i, src in enumerate(sources) if src]
         if not keep:
             return []
-        relative = self.orientation.predict(np.stack([poses[i].keypoints for i in keep]))
+        kept = np.stack([poses[i].keypoints for i in keep])
+        encoding = None
+        if hasattr(self.orientation, "predict_encoded"):
+            from perception.features import single_pose_encoding
+
+            encoding = single_pose_encoding(kept)
+            relative = self.orientation.predict_encoded(encoding)
+        else:
+            relative = self.orientation.predict(kept)
         people = []
-        for i, rel in zip(keep, relative, strict=True):
+        for k, (i, rel) in enumerate(zip(keep, relative, strict=True)):
             centre = centres[i]
             to_camera = math.atan2(self.origin[1] - centre[1], self.origin[0] - centre[0])
             people.append(
@@ -184,6 +195,7 @@ class GroundProjector:
                     sources[i],
                     poses[i],
                     float(rel),
+                    None if encoding is None else encoding[k],
                 )
             )
         return people

@@ -9,8 +9,8 @@ A fjoin model file (``.fjm``) is a zip archive holding
   scikit-learn, numpy and fjoin classes our models are made of; anything else is refused);
 * for ``kind="crf"``: ``model.crfsuite``, crfsuite's own binary model file, the
   :class:`~perception.crf.GroupOutlierCRF` parameters in the JSON (``crf["params"]``) and, for
-  the geometric feature set, its orientation regressor as ``orientation.skops`` (checked as
-  above).
+  the geometric feature set, its orientation regressor as ``orientation.skops`` and its ground
+  regressor, when it has one, as ``ground.skops`` (both checked as above).
 
 Errors: a missing file raises :class:`MissingModelError` (a ``FileNotFoundError``) saying how to
 make one; anything unreadable, of another format, of a newer format version, with untrusted
@@ -36,6 +36,7 @@ META_NAME = "fjoin_model.json"
 SKOPS_NAME = "model.skops"
 CRF_NAME = "model.crfsuite"
 ORIENTATION_NAME = "orientation.skops"  # a CRF's orientation regressor, when it has one
+GROUND_NAME = "ground.skops"  # a CRF's ground regressor, when it has one
 
 # Types a fjoin model may contain beyond what skops trusts by default.
 TRUSTED_TYPES: frozenset[str] = frozenset(
@@ -43,6 +44,7 @@ TRUSTED_TYPES: frozenset[str] = frozenset(
         "perception.classifiers.SVMClassifier",
         "perception.features.PoseFeatures",
         "perception.features.OrientationRegressor",
+        "perception.features.GroundRegressor",
         "perception.features.GroundCamera",
         "sklearn.frozen._frozen.FrozenEstimator",
         "sklearn.neural_network._multilayer_perceptron.MLPRegressor",
@@ -130,16 +132,20 @@ def save_model(obj: Any, path: str | Path, metadata: dict[str, Any] | None = Non
             meta["kind"] = "crf"
             params = obj.get_params(deep=False)
             orientation = params.pop("orientation", None)
+            ground = params.pop("ground", None)
             params["image_size"] = list(obj.image_size)
             meta["crf"] = {
                 "params": params,
                 "classes": [str(c) for c in obj.classes_],
                 "n_sequences": int(obj.n_sequences_),
                 "orientation": orientation is not None,
+                "ground": ground is not None,
             }
             zf.writestr(CRF_NAME, obj.model_bytes_)
             if orientation is not None:
                 zf.writestr(ORIENTATION_NAME, sio.dumps(orientation))
+            if ground is not None:
+                zf.writestr(GROUND_NAME, sio.dumps(ground))
         else:
             import skops.io as sio
 
@@ -264,6 +270,8 @@ def _load_crf(path: Path, zf: zipfile.ZipFile, meta: dict[str, Any]) -> Any:
     params["image_size"] = tuple(params.get("image_size", (640, 480)))
     if crf_meta.get("orientation"):
         params["orientation"] = _load_skops(path, _read(path, zf, ORIENTATION_NAME))
+    if crf_meta.get("ground"):
+        params["ground"] = _load_skops(path, _read(path, zf, GROUND_NAME))
     try:
         crf = cls(**params)
     except TypeError as exc:

@@ -232,16 +232,22 @@ class Perceiver:
         """The paper's joint formation + viewing-angle SVM on the members' keypoints: one
         decision for both.
 
-        The members' learned view-relative facings go along with their keypoints, so that the
-        geometric encoding does not run the orientation regressor a second time (the same
-        regressor gave them, so the encoding is the same). ``predict`` only: with 27 classes,
+        The members' learned view-relative facings and single-pose encodings go along with
+        their keypoints, so that the geometric encoding runs neither the orientation regressor
+        nor the encoding a second time (the same regressor and function gave them, so the
+        features are the same). ``predict`` only: with 27 classes,
         calibrated probabilities cost several milliseconds a frame, over the Perceiver's
         budget; the formation's confidence stays the members' mean pose confidence.
         """
         keypoints = np.stack([p.pose.keypoints for p in members])
         view_yaw = [p.view_yaw for p in members]
         known = self._shared_view_yaw and all(v is not None for v in view_yaw)
-        group = Group(keypoints, view_yaw=np.array(view_yaw, dtype=float) if known else None)
+        encoding = [p.pose_encoding for p in members]
+        group = Group(
+            keypoints,
+            view_yaw=np.array(view_yaw, dtype=float) if known else None,
+            pose_encoding=None if any(e is None for e in encoding) else np.stack(encoding),
+        )
         return str(self.models["joint"].predict([group])[0])
 
     def _choose(self, groups: list[GroupSeen], target: str | tuple[float, float]) -> int | None:

@@ -151,3 +151,28 @@ def test_compiled_predictor_is_not_saved(views, tmp_path) -> None:
     assert "_compiled" not in clf.__getstate__()
     loaded = load_model(save_model(clf, tmp_path / "f.fjm"))
     np.testing.assert_array_equal(loaded.predict(groups), clf.predict(groups))
+
+
+def test_mirror_labels() -> None:
+    from perception.classifiers import mirror_label
+
+    assert mirror_label("triangle", "formation") == "triangle"
+    assert mirror_label(-60, "angle", "L-shaped") == -60
+    # face-to-face's fold tells the two mirror views apart: the bin changes sign
+    assert mirror_label(-60, "angle", "face-to-face") == 60
+    assert mirror_label(-90, "angle", "face-to-face") == -90
+    assert mirror_label("face-to-face/30", "joint") == "face-to-face/-30"
+    assert mirror_label("side-by-side/30", "joint") == "side-by-side/30"
+    with pytest.raises(ValueError, match="formation"):
+        mirror_label(30, "angle")
+    with pytest.raises(ValueError, match="mirror must be"):
+        SVMClassifier(mirror="flip", **SMALL).fit([np.zeros((2, 17, 3))] * 4, [0, 1, 0, 1])
+
+
+def test_mirror_training_keeps_twins_in_one_fold(views) -> None:
+    groups, kinds, bins = views
+    labels = [joint_label(k, b) for k, b in zip(kinds, bins, strict=True)]
+    clf = joint_classifier(calibrate=True, mirror="joint", **SMALL).fit(groups, labels)
+    assert clf.n_support_vectors_ > 0 and len(clf.classes_) == 27
+    assert np.mean(clf.predict(groups) == np.array(labels)) > 0.8
+    assert clf.predict_proba(groups[:3]).shape == (3, 27)  # calibrated on twin-aware folds

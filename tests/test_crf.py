@@ -43,6 +43,8 @@ def test_init_only_stores_params_and_clone_works() -> None:
         "all_possible_transitions": True,
         "image_size": (640, 480),
         "orientation": None,
+        "ground": None,
+        "mirror": False,
     }
     assert not [k for k in vars(crf) if k.endswith("_")]
     twin = clone(crf)
@@ -193,3 +195,12 @@ def test_geometric_feature_set_needs_and_uses_orientation(
     assert "g.min_vote" in tokens[0] and "+1:g.vote_bin" in tokens[0]
     with pytest.raises(ValueError, match="ground position and yaw"):
         sequence_features(X[0], (640, 480), "geometric")
+
+
+def test_mirror_training_doubles_the_sequences(
+    frames: tuple[list[np.ndarray], list[list[str]]],
+) -> None:
+    X, y = frames
+    crf = GroupOutlierCRF(feature_set="extended", max_iterations=20, mirror=True).fit(X, y)
+    assert crf.n_sequences_ == 2 * sum(1 for s in X if len(s))
+    assert [len(p) for p in crf.predict(X)] == [len(s) for s in X]

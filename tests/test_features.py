@@ -234,14 +234,81 @@ def test_batched_pose_functions_match_the_single_pose_ones() -> None:
         np.testing.assert_array_equal(pose_boxes(kp), np.stack([group_box(p) for p in kp]))
 
 
-def test_known_view_yaws_give_the_regressors_encoding(orientation) -> None:
-    kp = formation_poses("L-shaped")
-    enc = PoseFeatures(encoding="geometric", orientation=orientation).fit([kp])
-    view_yaw = orientation.predict(kp)
-    np.testing.assert_array_equal(
-        enc.transform([Group(kp, view_yaw=view_yaw)]), enc.transform([Group(kp)])
-    )
+@pytest.mark.parametrize("encoding", ["extended", "geometric", "geometric_view"])
+def test_known_view_yaws_and_encodings_give_the_same_features(orientation, encoding) -> None:
+    from perception.features import single_pose_encoding
+
+    kp = np.concatenate([formation_poses("L-shaped"), formation_poses("triangle")])
+    enc = PoseFeatures(encoding=encoding, orientation=orientation, max_people=3).fit([kp])
+    view_yaw, pose_encoding = orientation.predict(kp), single_pose_encoding(kp)
+    cached = Group(kp, view_yaw=view_yaw, pose_encoding=pose_encoding)
+    np.testing.assert_array_equal(enc.transform([cached]), enc.transform([Group(kp)]))
     with pytest.raises(ValueError, match="view yaws"):
         Group(kp, view_yaw=view_yaw[:1])
+    with pytest.raises(ValueError, match="pose_encoding"):
+        Group(kp, pose_encoding=pose_encoding[:, :5])
     # with_formations keeps them
-    assert with_formations([Group(kp, view_yaw=view_yaw)], ["L-shaped"])[0].view_yaw is not None
+    kept = with_formations([cached], ["L-shaped"])[0]
+    assert kept.view_yaw is not None and kept.pose_encoding is not None
+
+
+def test_mirror_flips_the_image_and_swaps_left_and_right() -> None:
+    from perception.features import mirror_group, mirror_keypoints
+
+    kp = formation_poses("L-shaped")
+    flipped = mirror_keypoints(kp, (640, 480))
+    assert flipped.shape == kp.shape
+    # the rightmost person becomes the leftmost, their left eye where their right eye was
+    np.testing.assert_allclose(flipped[0, 1, 0], 640.0 - kp[-1, 2, 0])
+    np.testing.assert_allclose(flipped[0, 1, 1:], kp[-1, 2, 1:])
+    np.testing.assert_allclose(mirror_keypoints(flipped, (640, 480)), kp)  # an involution
+    g = mirror_group(Group(kp, formation="L-shaped", view_yaw=np.array([0.3, -0.5])))
+    assert g.formation == "L-shaped" and g.view_yaw.tolist() == [0.5, -0.3]
+    # the descriptors see the other side: a signed shoulder width keeps its sign (a front
+    # stays a front), the nose's side of the shoulders changes
+    d, m = pose_descriptors(kp[0]), pose_descriptors(flipped[-1])
+    assert d[0] == pytest.approx(m[0]) and d[2] == pytest.approx(-m[2])
+
+
+def test_group_view_reads_the_viewing_angle() -> None:
+    from perception.features import group_view
+
+    # two people side by side 3 m ahead, both facing the camera: the camera is where they
+    # look, rel = 0; turned away, rel = pi
+    ground = np.array([[3.0, 0.5], [3.0, -0.5]])
+    toward = group_view(ground, np.array([np.pi, np.pi]))
+    away = group_view(ground, np.array([0.0, 0.0]))
+    assert toward[0] == pytest.approx(1.0) and toward[2] == pytest.approx(0.0)
+    assert away[0] == pytest.approx(-1.0) and away[2] == pytest.approx(1.0)
+    assert toward[3] == pytest.approx(1.0) and toward[6] == pytest.approx(1.0)
+    assert toward[7] == pytest.approx(3.0)
+    # facing each other: the mean facing cancels
+    assert group_view(ground, np.array([-np.pi / 2, np.pi / 2]))[3] == pytest.approx(0.0)
+
+
+def test_ground_regressor_learns_positions(orientation) -> None:
+    from _poses import oriented_poses
+    from sklearn.frozen import FrozenEstimator
+
+    from perception.features import GroundRegressor, pose_geometry
+
+    poses, ground, _ = oriented_poses(500, np.random.default_rng(6))
+    reg = GroundRegressor(hidden=(32,), max_iter=200, camera=_synthetic_camera()).fit(poses, ground)
+    test, truth, _ = oriented_poses(100, np.random.default_rng(7))
+    err = np.hypot(*(reg.predict(test) - truth).T) / np.hypot(*truth.T)
+    assert np.median(err) < 0.1, np.median(err)
+    assert np.isnan(reg.predict(np.zeros((1, 17, 3)))).all()
+    assert reg.predict(np.zeros((0, 17, 3))).shape == (0, 2)
+    with pytest.raises(ValueError, match="trained on"):
+        reg.predict(test, (320, 240))
+    with pytest.raises(ValueError, match="ground positions"):
+        GroundRegressor().fit(poses, ground[:5])
+    from perception.features import single_pose_encoding
+
+    np.testing.assert_array_equal(
+        reg.predict(test, pose_encoding=single_pose_encoding(test)), reg.predict(test)
+    )
+    # pose_geometry takes it in place of the ground plane
+    frozen = FrozenEstimator(reg)
+    xy, _ = pose_geometry(test, (640, 480), orientation, ground_model=frozen)
+    np.testing.assert_allclose(xy, reg.predict(test))

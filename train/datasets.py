@@ -13,13 +13,13 @@ Kinds of dataset (:data:`KINDS`)
                variation; cluttered backgrounds (tables and plants behind the group, room
                walls); partial occlusion (with probability ``occluder_probability`` a table or
                plant between the camera and a member: a table hides the legs, a plant
-               beside the line of sight one side of the body). Default 4,704 frames (168 per cell;
-               the paper has 4,692). Split 80/20 stratified by (formation, angle bin), seed
-               fixed.
+               beside the line of sight one side of the body). Default 14,112 frames (504 per
+               cell; three times the paper's 4,692, the issue's minimum: the classifiers keep
+               gaining from more). Split 80/20 stratified by (formation, angle bin), seed fixed.
 ``group``      the paper's EGO-GROUP subset: a paper formation seen from anywhere on the circle
                at 2-5 m plus 1-3 outliers in view: people alone, people near the group facing
                away, walkers, and the paper's hard case, an outlier close to the group (0.5-1 m
-               outside its ring) with a member's orientation (+-20 deg). Default 1,000 frames
+               outside its ring) with a member's orientation (+-20 deg). Default 6,000 frames
                (the paper: 969, 3.6 people per frame). Split 80/20 stratified by formation.
 ``formation_shifted``, ``group_shifted``
                the same generators with what the models never saw: distances 1.5-6 m, subjects
@@ -95,10 +95,10 @@ SCHEMA_VERSION = 1
 KINDS: tuple[str, ...] = ("formation", "group", "formation_shifted", "group_shifted")
 _KIND_CODE = {kind: code for code, kind in enumerate(KINDS)}
 DEFAULT_FRAMES: dict[str, int] = {
-    "formation": 4704,
-    "group": 2000,
-    "formation_shifted": 1120,
-    "group_shifted": 400,
+    "formation": 14112,
+    "group": 6000,
+    "formation_shifted": 3360,
+    "group_shifted": 1200,
 }
 MIN_FRAMES: dict[str, int] = {
     "formation": 56,

@@ -4,16 +4,19 @@ Steps, all seeded (same seed, same datasets, same models, same figures):
 
 1. datasets (:mod:`train.datasets`): formation/angle, group/outlier and their shifted twins,
    cached under ``--data`` and regenerated on demand;
-2. orientation: :class:`perception.features.OrientationRegressor` (a person's view-relative
-   body yaw from their keypoints) fitted on the training splits' people and their simulated
-   ground truth; the geometric encodings use it, with ground positions from the ground plane;
+2. orientation and ground: :class:`perception.features.OrientationRegressor` (a person's
+   view-relative body yaw from their keypoints) and :class:`perception.features.GroundRegressor`
+   (where they stand) fitted on the training splits' people and their simulated ground truth;
+   the geometric encodings and the CRF's geometric features use both;
 3. CRF (Table I): feature set (paper / geometric) and c1 chosen by 3-fold CV on the group
-   set's training split, then fitted on all of it;
-4. SVMs (Tables II-IV): the formation classifier is tuned (C, gamma by GridSearchCV) for both
-   encodings, paper and geometric, on the training split; the one with the better CV score is
-   kept, and the angle and joint classifiers use it. The angle classifier gets the formation
-   as an extra feature (true formations to train, the formation classifier's predictions to
-   test) and only the group's members;
+   set's training split, then fitted on all of it, each frame also mirrored;
+4. SVMs (Tables II-IV): the formation classifier is tuned (C, gamma by GridSearchCV) for each
+   encoding (:data:`ENCODINGS`: the paper's, geometric, geometric with the group's view) on
+   the training split; the one with the best CV score is kept, and the angle and joint
+   classifiers use it. Every classifier also trains on each group's mirror image (its label
+   mirrored, :func:`perception.classifiers.mirror_label`; a group and its twin always in the
+   same fold). The angle classifier gets the formation as an extra feature (true formations
+   to train, the formation classifier's predictions to test) and only the group's members;
 5. the rule-based baseline (its two thresholds tuned on the training split) on the same test
    split;
 6. everything again on the shifted sets, which no step above ever saw;
@@ -98,7 +101,12 @@ CRF_GRID: dict[str, list[Any]] = {
     "c1": [0.05, 0.5],
     "c2": [0.01],
 }
-ENCODINGS = ("paper", "geometric")
+ENCODINGS = ("paper", "geometric", "geometric_view")
+# The SVMs' search: C, and gamma in multiples of 1 / n_features (scikit-learn's "scale").
+SVM_GRID: dict[str, tuple[float, ...]] = {
+    "C_grid": (3.0, 10.0, 30.0),
+    "gamma_grid": (0.5, 1.0, 2.0),
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -113,7 +121,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--data", type=Path, default=default_data_dir(), help="dataset cache")
     parser.add_argument(
-        "--n-frames", type=int, default=None, help="formation-set frames (others scale; 4704)"
+        "--n-frames", type=int, default=None, help="formation-set frames (others scale; 14112)"
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
@@ -190,6 +198,7 @@ def train_and_evaluate(
     )
     from perception.crf import GroupOutlierCRF
     from perception.features import (
+        GroundRegressor,
         OrientationRegressor,
         PoseFeatures,
         estimate_ground,
@@ -209,10 +218,29 @@ def train_and_evaluate(
     ]
     poses = np.concatenate([tr["keypoints"] for tr in truths])
     yaws = np.concatenate([view_relative_yaw(tr["body_yaw"], tr["ground_xy"]) for tr in truths])
-    _log(f"orientation regressor on {len(poses)} training poses")
+    grounds = np.concatenate([tr["ground_xy"] for tr in truths])
+    _log(f"orientation and ground regressors on {len(poses)} training poses")
     orientation_reg = OrientationRegressor(random_state=seed).fit(poses, yaws)
     orientation = FrozenEstimator(orientation_reg)
-    report["orientation"] = {"training_poses": int(len(poses))}
+    # The learned ground positions replace the ground plane only where they are better: on a
+    # fifth of the training poses held out from the regressor's fit.
+    image_size = data["formation"].image_size
+    held = np.random.default_rng(seed).random(len(poses)) < 0.2
+    ground_reg = GroundRegressor(image_size=image_size, random_state=seed).fit(
+        poses[~held], grounds[~held]
+    )
+    learned_m = float(np.nanmedian(np.hypot(*(ground_reg.predict(poses[held]) - grounds[held]).T)))
+    plane_m = float(
+        np.nanmedian(np.hypot(*(estimate_ground(poses[held], image_size) - grounds[held]).T))
+    )
+    ground = FrozenEstimator(ground_reg) if learned_m < plane_m else None
+    report["orientation"] = {
+        "training_poses": int(len(poses)),
+        "ground": {
+            "validation_error_m_median": {"learned": learned_m, "plane": plane_m},
+            "chosen": "learned" if ground is not None else "plane",
+        },
+    }
     for name, kind in (("test", "formation"), ("shifted", "formation_shifted")):
         d = data[kind]
         tr = d.pose_truth(d.indices("test" if name == "test" else None))
@@ -220,13 +248,15 @@ def train_and_evaluate(
             tr["body_yaw"], tr["ground_xy"]
         )
         err = np.degrees(np.abs(np.angle(np.exp(1j * miss))))
-        ground = estimate_ground(tr["keypoints"], d.image_size)
-        gerr = np.hypot(*(ground - tr["ground_xy"]).T)
+        plane = np.hypot(*(estimate_ground(tr["keypoints"], d.image_size) - tr["ground_xy"]).T)
+        learned = np.hypot(*(ground_reg.predict(tr["keypoints"]) - tr["ground_xy"]).T)
         report["orientation"][name] = {
             "yaw_error_deg_median": float(np.median(err)),
             "yaw_error_deg_p90": float(np.percentile(err, 90)),
-            "ground_error_m_median": float(np.nanmedian(gerr)),
-            "ground_error_m_p90": float(np.nanpercentile(gerr, 90)),
+            "ground_error_m_median": float(np.nanmedian(learned)),
+            "ground_error_m_p90": float(np.nanpercentile(learned, 90)),
+            "plane_ground_error_m_median": float(np.nanmedian(plane)),
+            "plane_ground_error_m_p90": float(np.nanpercentile(plane, 90)),
         }
     timings["orientation_s"] = time.perf_counter() - t
 
@@ -236,7 +266,9 @@ def train_and_evaluate(
     X_seq, y_seq = group.sequences(group.indices("train"))
     _log(f"CRF: searching {CRF_GRID} on {len(X_seq)} training frames")
     search = GridSearchCV(
-        GroupOutlierCRF(image_size=group.image_size, orientation=orientation),
+        GroupOutlierCRF(
+            image_size=group.image_size, orientation=orientation, ground=ground, mirror=True
+        ),
         CRF_GRID,
         cv=KFold(3, shuffle=True, random_state=seed),
         n_jobs=n_jobs,
@@ -244,7 +276,11 @@ def train_and_evaluate(
     )
     search.fit(X_seq, y_seq)
     crf = GroupOutlierCRF(
-        image_size=group.image_size, orientation=orientation, **search.best_params_
+        image_size=group.image_size,
+        orientation=orientation,
+        ground=ground,
+        mirror=True,
+        **search.best_params_,
     ).fit(X_seq, y_seq)
     crf_cv = {
         json.dumps(p, sort_keys=True): float(m)
@@ -269,13 +305,15 @@ def train_and_evaluate(
     kinds_train = form.formations(train_idx)
     bins_train = form.angle_bins(train_idx)
     t = time.perf_counter()
+    # Probabilities are not needed (the Perceiver decides by predict), so no calibration.
+    svm_options = {**SVM_GRID, "calibrate": False, "n_jobs": n_jobs, "random_state": seed}
     candidates = {}
     for encoding in ENCODINGS:
         _log(f"formation SVM ({encoding} encoding): grid search on {len(groups_train)} frames")
         candidates[encoding] = formation_classifier(
-            features=PoseFeatures(encoding=encoding, orientation=orientation),
-            n_jobs=n_jobs,
-            random_state=seed,
+            features=PoseFeatures(encoding=encoding, orientation=orientation, ground=ground),
+            mirror="formation",
+            **svm_options,
         ).fit(groups_train, kinds_train)
     encoding = max(ENCODINGS, key=lambda e: (candidates[e].cv_score_, e == "paper"))
     formation_clf = candidates[encoding]
@@ -288,17 +326,17 @@ def train_and_evaluate(
     t = time.perf_counter()
     _log(f"angle SVM ({encoding} encoding + formation)")
     angle_clf = angle_classifier(
-        features=PoseFeatures(encoding=encoding, orientation=orientation),
-        n_jobs=n_jobs,
-        random_state=seed,
+        features=PoseFeatures(encoding=encoding, orientation=orientation, ground=ground),
+        mirror="angle",
+        **svm_options,
     ).fit(with_formations(groups_train, kinds_train), bins_train)
     timings["angle_svm_s"] = time.perf_counter() - t
     t = time.perf_counter()
     _log(f"joint SVM ({encoding} encoding)")
     joint_clf = joint_classifier(
-        features=PoseFeatures(encoding=encoding, orientation=orientation),
-        n_jobs=n_jobs,
-        random_state=seed,
+        features=PoseFeatures(encoding=encoding, orientation=orientation, ground=ground),
+        mirror="joint",
+        **svm_options,
     ).fit(groups_train, [joint_label(k, b) for k, b in zip(kinds_train, bins_train, strict=True)])
     timings["joint_svm_s"] = time.perf_counter() - t
     report["svm"] = {
@@ -558,7 +596,9 @@ def format_tables(report: dict[str, Any]) -> str:
             f"  orientation: yaw error median {ori['test']['yaw_error_deg_median']:.1f} deg "
             f"(shifted {ori['shifted']['yaw_error_deg_median']:.1f}), ground error median "
             f"{ori['test']['ground_error_m_median']:.2f} m "
-            f"(shifted {ori['shifted']['ground_error_m_median']:.2f})"
+            f"(shifted {ori['shifted']['ground_error_m_median']:.2f}; the ground plane alone "
+            f"{ori['test']['plane_ground_error_m_median']:.2f}, "
+            f"shifted {ori['shifted']['plane_ground_error_m_median']:.2f})"
         )
 
     t2, s2 = report["table2"], sh["table2"]
