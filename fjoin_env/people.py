@@ -86,9 +86,10 @@ class Crowd:
         self.target_center = (float(center[0]), float(center[1]))
         self._p_change_dt = math.nan
         # Start with heads already turned, as people mid-conversation are.
+        self._head_offset = _writable_floats(s, "head_offset")
         s.head_offset[:] = self.targets = self._head_targets()
+        self.turning: list[int] = []  # people whose head is not on its target yet
         self.stale_targets = True  # the first step looks again, as after any change
-        self.heads_settled = False
 
     def _new_speaker(self, g: int) -> None:
         members = self.scene.groups[g].members
@@ -139,15 +140,10 @@ class Crowd:
         if self.stale_targets:
             self.targets = self._head_targets()
             self.stale_targets = False
-            self.heads_settled = False
-        if not self.heads_settled:
-            limit = self.head_rate * dt
-            turn = self.targets - s.head_offset
-            np.maximum(turn, -limit, out=turn)
-            np.minimum(turn, limit, out=turn)
-            s.head_offset += turn
-            # Every head on its target: nothing turns until the targets change.
-            self.heads_settled = not np.count_nonzero(turn)
+            self._target_list = self.targets.tolist()
+            self.turning = np.flatnonzero(self.targets != s.head_offset).tolist()
+        if self.turning:
+            self._turn_heads(self.head_rate * dt)
         moved = self._walk(dt, robot_x, robot_y, obstacle_points) if self.walker_list else []
         if spot is not None and self.accommodate:
             moved += self._accommodate(dt, robot_x, robot_y, spot)
@@ -156,6 +152,29 @@ class Crowd:
             talking = self.talking
             self.stale_targets = any(talking[i] for i in moved)
         return moved
+
+    @property
+    def heads_settled(self) -> bool:
+        """Whether every head is on its target (and stays there until the targets change)."""
+        return not self.turning
+
+    def _turn_heads(self, limit: float) -> None:
+        """Turn the heads not yet on target by at most ``limit`` [rad] toward it."""
+        # Person by person, in plain floats: after a change only two or three heads turn, and
+        # numpy's per-call cost on the whole array would be several times higher.
+        heads, targets = self._head_offset, self._target_list
+        still_turning = []
+        for i in self.turning:
+            head = heads[i]
+            turn = targets[i] - head
+            if turn > limit:
+                turn = limit
+            elif turn < -limit:
+                turn = -limit
+            if turn:
+                heads[i] = head + turn
+                still_turning.append(i)
+        self.turning = still_turning
 
     def _walk(
         self,
