@@ -190,7 +190,7 @@ class _SceneBuilder:
             return True
         existing = np.array(self.positions)
         d = np.hypot(*(points[:, None, :] - existing[None, :, :]).transpose(2, 0, 1))
-        return bool(np.all(d >= clearance))
+        return bool((d >= clearance).all())
 
     def _clear_of_rings(self, xy: np.ndarray, margin: float) -> bool:
         return all(np.hypot(*(xy - c)) >= r + margin for c, r in self.rings)
@@ -205,7 +205,8 @@ class _SceneBuilder:
         for g in self.groups:
             for sx, sy, heading in g.spots:
                 outward = np.array([-math.cos(heading), -math.sin(heading)])
-                along = float(np.clip((xy - (sx, sy)) @ outward, 0.0, LANE_LENGTH))
+                # min/max on the float: np.clip's per-call cost on a scalar is ~10x higher.
+                along = min(max(float((xy - (sx, sy)) @ outward), 0.0), LANE_LENGTH)
                 if np.hypot(*(xy - (sx, sy) - along * outward)) < margin:
                     return False
         return True
