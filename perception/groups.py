@@ -45,10 +45,9 @@ from typing import Any, Literal
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from fjoin_env.geometry import wrap_angles
-
 QUANTA = (math.pi / 2.0, math.pi / 4.0)  # [rad] lattices an "auto" orientation_quantum checks
 _QUANTUM_TOL = 1e-6  # [rad]
+_QUANTA_FINEST_FIRST = tuple(sorted(QUANTA))
 _INF = 1e12  # cost of a blocked centre: larger than any opening or outlier cost
 
 
@@ -152,16 +151,20 @@ class GroupDetection:
 def orientation_quantum(theta: np.ndarray) -> float:
     """The coarsest of ``QUANTA`` on whose lattice every angle lies, else 0 (continuous).
 
-    Needs at least two angles: one angle on a lattice proves nothing.
+    Needs at least two angles: one angle on a lattice proves nothing. Each coarser lattice
+    lies on the finer ones, so they are tried finest first and most continuous angles fail
+    at once.
     """
     theta = np.asarray(theta, dtype=float)
     if theta.size < 2:
         return 0.0
-    for q in QUANTA:
-        off = np.abs(wrap_angles(theta - q * np.round(theta / q)))
-        if np.all(off < _QUANTUM_TOL):
-            return q
-    return 0.0
+    found = 0.0
+    for q in _QUANTA_FINEST_FIRST:
+        steps = theta / q
+        if not _maximum(np.abs(steps - np.rint(steps)), axis=None) * q < _QUANTUM_TOL:
+            break
+        found = q
+    return found
 
 
 def _resolve_quantum(params: GroupParams, theta: np.ndarray) -> float:
@@ -589,6 +592,12 @@ def _detect_metres(
 
 
 # -- the learned pairwise affinity ---------------------------------------------------------------
+# Everything below runs on every frame the Perceiver sees (a budget of well under a
+# millisecond for up to ten people), so it is written as few numpy operations on small arrays:
+# positions and facings as complex numbers (a facing error is the angle of one complex
+# product), per-size index tables built once, and no Python loop over pairs or people.
+# tests/test_groups.py holds a plain per-pair / per-person reference and checks that this
+# code gives the same features and groups on every recorded frame and on simulated scenes.
 PAIR_STRIDES = (0.3, 0.6, 0.9)  # [m] strides of the votes compared between two people
 NEIGHBOUR_RADIUS = 1.5  # [m] "near both" radius for the common-neighbours feature
 BLOCK_CAP = 2.0  # [m] blocking feature when nobody stands between the two
@@ -607,7 +616,6 @@ _BASE_FEATURES = (
     "facing_dot",  # cos of the angle between their facings
     "shared_ospace_error",  # [rad] worse member's facing error at their best shared centre
     "shared_ospace_radius",  # [m] distance of that centre from the first person
-    "neighbour_rank",  # 0 when one is the other's nearest neighbour, 1 next nearest, ...
     "common_neighbours",  # people within NEIGHBOUR_RADIUS of both
 )
 _SLOW_FROM = (2, 3, 4, 5, 6, 7, 8, 11, 12, 13)  # base features recomputed with smoothed facing
@@ -616,10 +624,9 @@ FEATURE_NAMES: tuple[str, ...] = (
     + tuple(f"slow_{_BASE_FEATURES[k]}" for k in _SLOW_FROM)
     + ("distance_x_facing_error",)
 )
-_STRIDE_COLUMN = np.asarray(PAIR_STRIDES)[:, None]  # (3, 1) for broadcasting over pairs
+_STRIDES = np.asarray(PAIR_STRIDES)[:, None]  # (3, 1) for broadcasting over pairs
 
 OSPACE_STRIDE_MIN = 0.3  # [m] smallest stride placing a group's o-space centre (as recorded.py)
-MEMBER_BLOCK = 0.25  # [m] a third person this close to the segment person -> centre blocks it
 MEMBER_FEATURE_NAMES: tuple[str, ...] = (
     "distance",  # [m] person to the group's o-space centre
     "distance_to_ring",  # [m] that distance minus the members' mean distance (the ring radius)
@@ -630,60 +637,146 @@ MEMBER_FEATURE_NAMES: tuple[str, ...] = (
     "facing_error_x_distance",  # [rad m]
     "pair_logit_mean",  # mean pair logit to the group's (other) members
     "pair_logit_min",  # the weakest of those pair logits
-    "pair_logit_max",  # the strongest
     "n_other_members",  # members other than this person
-    "distance_rank",  # 0 for the person nearest the centre, 1 next, ...
     "blocker_offset",  # [m] nearest person between this one and the centre (nearer the centre)
-    "blocked",  # 1 when that person stands within MEMBER_BLOCK of the segment
 )
 MEMBER_ITERATIONS = 3  # alternations of o-space centres and learned membership
+EXACT_CLUSTERING_MAX = 8  # components up to this size are clustered exactly, larger greedily
+_TIE = 1e-9  # [m] distances closer than this are equal (ranks, "nearer"): float noise decides
+# nothing, so symmetric layouts give the same features however they are computed
 
 
-def _facing_pair_part(
-    facing: np.ndarray, dead: float, i: np.ndarray, j: np.ndarray, d: np.ndarray, dist: np.ndarray
-) -> np.ndarray:
-    """The facing-dependent pair features, ``(10, P)`` in the order of ``_SLOW_FROM``.
+@dataclass(frozen=True)
+class _Pairs:
+    """Index tables for ``n`` people, built once per ``n``."""
 
-    ``d = xy[j] - xy[i]`` and ``dist = |d|``. The shared o-space candidates of a pair are its
-    mean votes at ``PAIR_STRIDES`` and its midpoint; from person i the mean vote at stride s
-    lies along ``d + s (f_i + f_j)``, from person j along ``-d + s (f_i + f_j)``, and the
-    midpoint along ``d`` and ``-d`` (so its facing errors are the pair's own).
+    i: np.ndarray  # (P,) first person of each pair (np.triu_indices order)
+    j: np.ndarray  # (P,) second person
+    rows: np.ndarray  # (P,) arange
+    flat: np.ndarray  # (P,) flat index of (i, j) in an (n, n) array
+    index: np.ndarray  # (n, n) pair index of (a, b) and (b, a); -1 on the diagonal
+    diagonal: np.ndarray  # (n,) flat indices of the diagonal of an (n, n) array
+    diagonal_inf: np.ndarray  # (n, n) +inf on the diagonal, 0 elsewhere
+    people: np.ndarray  # (n, 1) arange, a column
+    both_rows: np.ndarray  # (2P,) i then j of every pair
+
+
+_PAIRS: dict[int, _Pairs] = {}
+
+
+def _pairs(n: int) -> _Pairs:
+    table = _PAIRS.get(n)
+    if table is None:
+        i, j = np.triu_indices(n, 1)
+        index = np.full((n, n), -1)
+        index[i, j] = index[j, i] = np.arange(len(i))
+        diagonal_inf = np.zeros((n, n))
+        np.fill_diagonal(diagonal_inf, np.inf)
+        table = _Pairs(
+            i,
+            j,
+            np.arange(len(i)),
+            i * n + j,
+            index,
+            np.arange(n) * (n + 1),
+            diagonal_inf,
+            np.arange(n)[:, None],
+            np.concatenate([i, j]),
+        )
+        _PAIRS[n] = table
+    return table
+
+
+# Shared o-space candidates of a pair: mean votes at PAIR_STRIDES, the midpoint (stride 0)
+# second, in the order of the original search (ties go to the earlier candidate).
+_CANDIDATE_STRIDES = np.array([PAIR_STRIDES[0], 0.0, PAIR_STRIDES[1], PAIR_STRIDES[2]])[:, None]
+# Reductions called as ufunc methods: the ndarray methods and np.* wrappers add Python calls.
+_add, _minimum, _maximum = np.add.reduce, np.minimum.reduce, np.maximum.reduce
+
+
+def _facing_rows(
+    out: np.ndarray,
+    f: np.ndarray,
+    dead: float,
+    pairs: _Pairs,
+    dz: np.ndarray,
+    dist: np.ndarray,
+) -> None:
+    """Write the facing-dependent pair features (the ``_SLOW_FROM`` columns, in order) into
+    ``out`` (10, P). ``f``: unit complex facings, ``dz = z[j] - z[i]``, ``dist = |dz|``.
+
+    A facing error is the angle of (vector to the target) x conj(facing), beyond the dead
+    zone ``dead``. The shared o-space candidates of a pair are its mean votes at
+    ``PAIR_STRIDES`` and its midpoint: from person i the mean vote at stride s lies along
+    ``dz + s (f_i + f_j)``, from person j along ``-dz + s (f_i + f_j)``, the midpoint along
+    ``dz`` and ``-dz`` (stride 0: its facing errors are the pair's own); the first candidate
+    (mean vote 0.3, midpoint, 0.6, 0.9) with the smallest worse error of the two wins.
     """
-    fix, fiy = facing[i, 0], facing[i, 1]
-    fjx, fjy = facing[j, 0], facing[j, 1]
-    dx, dy = d[:, 0], d[:, 1]
-    safe = np.maximum(dist, 1e-9)
-    sx, sy = fix + fjx, fiy + fjy  # f_i + f_j
-    # Vectors from i (rows 0-2) and from j (rows 3-5) to their mean votes at each stride.
-    vx = np.concatenate([dx + _STRIDE_COLUMN * sx, -dx + _STRIDE_COLUMN * sx])
-    vy = np.concatenate([dy + _STRIDE_COLUMN * sy, -dy + _STRIDE_COLUMN * sy])
-    vn = np.hypot(vx, vy)
-    fx = np.concatenate([np.broadcast_to(fix, (3, len(i))), np.broadcast_to(fjx, (3, len(i)))])
-    fy = np.concatenate([np.broadcast_to(fiy, (3, len(i))), np.broadcast_to(fjy, (3, len(i)))])
-    cos = np.empty((8, len(i)))
-    cos[0] = (dx * fix + dy * fiy) / safe
-    cos[1] = -(dx * fjx + dy * fjy) / safe
-    cos[2:] = (vx * fx + vy * fy) / np.maximum(vn, 1e-9)
-    err = np.maximum(np.arccos(np.minimum(np.maximum(cos, -1.0), 1.0)) - dead, 0.0)
-    err_i, err_j = err[0], err[1]
-    # Candidates in the reference order: mean vote 0.3, midpoint, mean vote 0.6, 0.9.
-    worse = np.maximum(err[2:5], err[5:8])
-    mid = np.maximum(err_i, err_j)
-    cand_err = np.stack([worse[0], mid, worse[1], worse[2]])
-    cand_rad = np.stack([0.5 * vn[0], 0.5 * dist, 0.5 * vn[1], 0.5 * vn[2]])
-    pick = np.argmin(cand_err, axis=0)
-    cols = np.arange(len(i))
-    gaps = np.hypot(_STRIDE_COLUMN * (fix - fjx) - dx, _STRIDE_COLUMN * (fiy - fjy) - dy)
-    out = np.empty((10, len(i)))
-    out[0] = np.minimum(err_i, err_j)
-    out[1] = mid
-    out[2] = np.cos(err_i) + np.cos(err_j)
-    out[3:6] = gaps
-    out[6] = gaps.min(axis=0)
-    out[7] = fix * fjx + fiy * fjy
-    out[8] = cand_err[pick, cols]
-    out[9] = cand_rad[pick, cols]
-    return out
+    both = f.take(pairs.both_rows).reshape(2, -1)  # (2, P): f_i, f_j
+    frames = both.conjugate()  # rotations into i's and j's facing frames
+    towards = dz * frames  # (2, P): i -> j in i's frame, then (negated below) j -> i in j's
+    towards[1] *= -1.0
+    # (2, 4, P): from i, then from j, towards the candidates (strides _CANDIDATE_STRIDES).
+    q = towards[:, None, :] + _CANDIDATE_STRIDES * ((both[0] + both[1]) * frames)[:, None, :]
+    err = np.abs(np.arctan2(q.imag, q.real))
+    err -= dead
+    np.maximum(err, 0.0, out=err)
+    worse = np.maximum(err[0], err[1])  # (4, P) the worse of the two at each candidate
+    pick = worse.argmin(axis=0)
+    gaps = np.abs(_STRIDES * (both[0] - both[1]) - dz, out=out[3:6])
+    np.minimum(err[0, 1], err[1, 1], out=out[0])
+    out[1] = worse[1]
+    _add(np.cos(err[:, 1]), axis=0, out=out[2])
+    _minimum(gaps, axis=0, out=out[6])
+    out[7] = (both[0] * frames[1]).real
+    out[8] = worse[pick, pairs.rows]
+    # |dz + s (f_i + f_j)| / 2: the candidate's distance from i.
+    np.multiply(np.abs(q[0, pick, pairs.rows]), 0.5, out=out[9])
+
+
+def _pair_rows(
+    z: np.ndarray, f: np.ndarray, quantum: float, f_slow: np.ndarray | None
+) -> tuple[_Pairs, np.ndarray, np.ndarray]:
+    """Pair features as rows ``(k, P)`` (:data:`FEATURE_NAMES`), with the index tables and
+    the people's complex displacements ``(n, n)`` (a -> b). ``z`` complex positions [m], ``f``
+    and ``f_slow`` unit complex facings (``f_slow`` None: the current facing)."""
+    n = len(z)
+    pairs = _pairs(n)
+    dead = quantum / 2.0
+    delta = z - z[:, None]  # (a, b): a -> b
+    near = np.abs(delta)
+    dz = delta.take(pairs.flat)
+    dist = near.take(pairs.flat)
+    rows = np.empty((len(FEATURE_NAMES), len(dz)))
+    facing_part = rows[15:25]
+    _facing_rows(facing_part, f, dead, pairs, dz, dist)
+    rows[2:9] = facing_part[0:7]
+    rows[11:14] = facing_part[7:10]
+    if f_slow is not None:
+        _facing_rows(facing_part, f_slow, dead, pairs, dz, dist)
+    rows[0] = dist
+    length2 = np.multiply(dist, dist, out=rows[1])
+    # Third people strictly between the two (0 < along < |dz|^2 in the frame of i -> j; i
+    # itself sits at 0, j is left out): their distance from the segment.
+    seen = delta[pairs.i] * dz.conjugate()[:, None]  # (P, n)
+    between = (seen.real > 0.0) & (seen.real < length2[:, None])
+    between[pairs.rows, pairs.j] = False
+    offset = _minimum(np.where(between, np.abs(seen.imag), BLOCK_CAP * dist[:, None]), axis=1)
+    np.divide(offset, np.maximum(dist, 1e-9), out=rows[9])
+    near += pairs.diagonal_inf
+    close = (near < NEIGHBOUR_RADIUS).astype(float)
+    rows[14] = (close @ close).take(pairs.flat)
+    rows[10] = float(dead > 0.0)
+    np.multiply(dist, rows[2] + rows[3], out=rows[25])
+    return pairs, rows, delta
+
+
+def _complex(xy: np.ndarray) -> np.ndarray:
+    return xy[:, 0] + 1j * xy[:, 1]
+
+
+def _unit(theta: np.ndarray) -> np.ndarray:
+    return np.cos(theta) + 1j * np.sin(theta)
 
 
 def pair_features(
@@ -698,47 +791,12 @@ def pair_features(
     o-space, and the neighbourhood.
     """
     n = len(xy)
-    i, j = np.triu_indices(n, 1)
-    if len(i) == 0:
-        return i, j, np.zeros((0, len(FEATURE_NAMES)))
-    dead = quantum / 2.0
-    d = xy[j] - xy[i]
-    delta = xy[None, :, :] - xy[:, None, :]  # (a, b, 2): a -> b
-    near = np.hypot(delta[..., 0], delta[..., 1])
-    dist = near[i, j]
-    facing = np.stack([np.cos(theta), np.sin(theta)], axis=1)
-    now = _facing_pair_part(facing, dead, i, j, d, dist)
-    if theta_slow is None:
-        slow = now
-    else:
-        slow_facing = np.stack([np.cos(theta_slow), np.sin(theta_slow)], axis=1)
-        slow = _facing_pair_part(slow_facing, dead, i, j, d, dist)
-    # Third people between the two: distance from the segment, for those strictly along it.
-    w = delta[i]  # (P, n, 2): i -> everyone
-    dx, dy = d[:, 0:1], d[:, 1:2]
-    along = (w[..., 0] * dx + w[..., 1] * dy) / np.maximum(dist * dist, 1e-9)[:, None]
-    offset = np.abs(dx * w[..., 1] - dy * w[..., 0]) / np.maximum(dist, 1e-9)[:, None]
-    between = (along > 0.0) & (along < 1.0)
-    rows = np.arange(len(i))
-    between[rows, i] = False
-    between[rows, j] = False
-    blocker = np.min(np.where(between, offset, BLOCK_CAP), axis=1)
-    np.fill_diagonal(near, np.inf)
-    rank = np.argsort(np.argsort(near, axis=1), axis=1)
-    close = (near < NEIGHBOUR_RADIUS).astype(float)
-    common = (close @ close.T)[i, j]
-    features = np.empty((len(i), len(FEATURE_NAMES)))
-    features[:, 0] = dist
-    features[:, 1] = dist * dist
-    features[:, 2:9] = now[0:7].T
-    features[:, 9] = blocker
-    features[:, 10] = float(dead > 0.0)
-    features[:, 11:14] = now[7:10].T
-    features[:, 14] = np.minimum(rank[i, j], rank[j, i])
-    features[:, 15] = common
-    features[:, 16:26] = slow.T
-    features[:, 26] = dist * (now[0] + now[1])
-    return i, j, features
+    if n < 2:
+        empty = np.zeros(0, dtype=int)
+        return empty, empty, np.zeros((0, len(FEATURE_NAMES)))
+    slow = None if theta_slow is None else _unit(theta_slow)
+    pairs, rows, _ = _pair_rows(_complex(xy), _unit(theta), quantum, slow)
+    return pairs.i, pairs.j, rows.T
 
 
 @dataclass(frozen=True)
@@ -786,17 +844,14 @@ class AffinityModel:
                 raise ValueError(f"AffinityModel.{prefix}scale values must be > 0")
         if not (0.0 <= self.memory < 1.0 and 0.0 <= self.facing_memory < 1.0):
             raise ValueError("AffinityModel.memory and facing_memory must be in [0, 1)")
-        # Raw-feature weights (standardisation folded in): one dot product per evaluation.
+        # Raw-feature weights (standardisation folded in): one product per evaluation.
         pair_w = np.asarray(self.coef) / np.asarray(self.scale)
         member_w = np.asarray(self.member_coef) / np.asarray(self.member_scale)
+        member_b = self.member_intercept - float(np.asarray(self.member_mean) @ member_w)
         object.__setattr__(self, "_pair_w", pair_w)
-        object.__setattr__(self, "_pair_b", float(self.intercept - np.asarray(self.mean) @ pair_w))
+        object.__setattr__(self, "_pair_b", self.intercept - float(np.asarray(self.mean) @ pair_w))
         object.__setattr__(self, "_member_w", member_w)
-        object.__setattr__(
-            self,
-            "_member_b",
-            float(self.member_intercept - np.asarray(self.member_mean) @ member_w),
-        )
+        object.__setattr__(self, "_member_b", member_b)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> AffinityModel:
@@ -821,52 +876,100 @@ class AffinityModel:
         """Membership logits of member features ``(..., k)``."""
         return features @ self._member_w + self._member_b  # type: ignore[attr-defined]
 
+    def member_logits_rows(self, rows: np.ndarray) -> np.ndarray:
+        """Membership logits of member features given as rows ``(k, ...)``."""
+        flat = self._member_w @ rows.reshape(len(rows), -1)  # type: ignore[attr-defined]
+        return flat.reshape(rows.shape[1:]) + self._member_b  # type: ignore[attr-defined]
+
+
+# -- correlation clustering ----------------------------------------------------------------
+_PARTITIONS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _partitions(m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every partition of ``m`` people: labels ``(B, m)`` (restricted growth strings: each
+    cluster labelled by the order of its first member), fewest clusters first and then in
+    lexicographic order, and which pairs (np.triu_indices order) share a cluster
+    ``(B, m (m - 1) / 2)``. Built once per size."""
+    table = _PARTITIONS.get(m)
+    if table is None:
+        strings: list[list[int]] = [[0]]
+        for _ in range(m - 1):
+            strings = [s + [c] for s in strings for c in range(max(s) + 2)]
+        strings.sort(key=lambda s: (max(s), s))
+        labels = np.array(strings)
+        i, j = np.triu_indices(m, 1)
+        table = (labels, (labels[:, i] == labels[:, j]).astype(float))
+        _PARTITIONS[m] = table
+    return table
+
 
 def correlation_clustering(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Labels maximising the summed weight of pairs put together (weights may be negative).
+    """Labels maximising the summed weight ``w`` of the pairs ``(i, j)`` put together
+    (weights may be negative; a pair listed twice keeps its last weight). See
+    :func:`_cluster`."""
+    weights = np.zeros((n, n))
+    weights[i, j] = w
+    weights[j, i] = w
+    np.fill_diagonal(weights, 0.0)
+    pairs = _pairs(n)
+    return _cluster(weights, weights.take(pairs.flat), pairs)
 
-    Starts from singletons and applies the best single move (a person to another cluster or
-    alone) or merge of two clusters while one gains. No move or merge that joins people
-    across two components of the graph of positive weights ever gains, so each component is
-    searched on its own: a pair is joined outright, larger components by the greedy search.
+
+def _cluster(weights: np.ndarray, pair_weights: np.ndarray, pairs: _Pairs) -> np.ndarray:
+    """Correlation clustering of a symmetric ``(n, n)`` weight matrix (zero diagonal; also
+    given per pair in np.triu_indices order): labels (each a member's index) maximising the
+    summed weight of the pairs put together.
+
+    An optimal clustering never puts together people from two components of the graph of
+    positive weights (splitting such a cluster along the components removes only negative
+    weights), so each component is solved on its own: one whose pairs are all positive stays
+    whole; else, up to ``EXACT_CLUSTERING_MAX`` people, exactly, by scoring all its
+    partitions (ties: fewest clusters, then :func:`_partitions`' order); beyond, by a greedy
+    search (:func:`_greedy_clustering`).
     """
+    n = len(weights)
     labels = np.arange(n)
-    positive = np.flatnonzero(w > 0.0)
-    if positive.size == 0:
+    positive = (pair_weights > 0.0).nonzero()[0]
+    if len(positive) == 0:
         return labels
+    firsts, seconds = pairs.i[positive].tolist(), pairs.j[positive].tolist()
     root = list(range(n))
-
-    def find(a: int) -> int:
+    for a, b in zip(firsts, seconds):
         while root[a] != a:
-            root[a] = root[root[a]]
             a = root[a]
-        return a
-
-    pair_weight: dict[tuple[int, int], float] = {}
-    for a, b, value in zip(i[positive].tolist(), j[positive].tolist(), w[positive].tolist()):
-        pair_weight[(a, b) if a < b else (b, a)] = value
-        ra, rb = find(a), find(b)
-        if ra != rb:
-            root[max(ra, rb)] = min(ra, rb)
+        while root[b] != b:
+            b = root[b]
+        if a != b:
+            root[max(a, b)] = min(a, b)
     components: dict[int, list[int]] = {}
-    for a in range(n):
-        components.setdefault(find(a), []).append(a)
-    weights: np.ndarray | None = None
-    for members in components.values():
-        if len(members) == 1:
-            continue
-        if len(members) == 2:
-            # Two singletons joined by a positive weight: the search merges them if it gains.
-            if pair_weight[(members[0], members[1])] > 1e-9:
-                labels[members[1]] = members[0]
-            continue
-        if weights is None:
-            weights = np.zeros((n, n))
-            weights[i, j] = w
-            weights[j, i] = w
-        sub = _greedy_clustering(weights[np.ix_(members, members)].tolist())
-        for local, a in enumerate(members):
-            labels[a] = members[sub[local]]
+    edges: dict[int, int] = {}
+    for a in firsts:
+        top = a
+        while root[top] != top:
+            top = root[top]
+        edges[top] = edges.get(top, 0) + 1
+    for a in sorted(set(firsts).union(seconds)):
+        top = a
+        while root[top] != top:
+            top = root[top]
+        components.setdefault(top, []).append(a)
+    for top, members in components.items():
+        m = len(members)
+        if edges[top] == m * (m - 1) // 2:
+            # Every pair positive: any split would lose weight, so the whole component.
+            for a in members:
+                labels[a] = members[0]
+        elif m > EXACT_CLUSTERING_MAX:
+            sub = _greedy_clustering(weights[np.ix_(members, members)].tolist())
+            for local, a in enumerate(members):
+                labels[a] = members[sub[local]]
+        else:
+            partition_labels, together = _partitions(m)
+            local = _pairs(m)
+            index = np.array(members)
+            best = (together @ weights[index[local.i], index[local.j]]).argmax()
+            labels[index] = index[partition_labels[best]]
     return labels
 
 
@@ -932,6 +1035,15 @@ def _greedy_clustering(weights: list[list[float]]) -> list[int]:
     return labels
 
 
+# -- o-space centres and learned membership ---------------------------------------------------
+def _ospace(zf: np.ndarray, weight: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """Complex o-space centres ``(G,)`` [m] of the groups in ``weight`` ``(G, n)`` (float
+    0/1; ``size`` its row sums, ``(G, 1)``); ``zf`` ``(n, 2)``: complex positions, facings."""
+    sums = (weight @ zf) / size  # (G, 2): centroid, mean facing
+    spread = _add(np.abs(zf[:, 0] - sums[:, 0:1]) * weight, axis=1) / size[:, 0]
+    return sums[:, 0] + np.maximum(spread, OSPACE_STRIDE_MIN) * sums[:, 1]
+
+
 def ospace_centers(
     xy: np.ndarray, facing: np.ndarray, member_mask: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -942,15 +1054,76 @@ def ospace_centers(
     of its member; the stride is the members' mean distance to their centroid (at least
     ``OSPACE_STRIDE_MIN``), the rule :func:`fjoin_env.recorded.ospace_center` uses for the
     recorded ground truth: inward-facing rings give their centroid, side-by-side pairs a
-    point in front of them.
+    point in front of them. ``facing`` is ``(n, 2)`` unit vectors.
     """
     mask = member_mask.astype(float)
-    size = mask.sum(axis=1)
-    centroid = (mask @ xy) / size[:, None]
-    to_centroid = np.hypot(xy[None, :, 0] - centroid[:, 0:1], xy[None, :, 1] - centroid[:, 1:2])
-    stride = np.maximum((to_centroid * mask).sum(axis=1) / size, OSPACE_STRIDE_MIN)
-    centers = centroid + stride[:, None] * (mask @ facing) / size[:, None]
-    return centers, stride
+    z = _complex(xy)
+    zf = np.stack([z, _complex(facing)], axis=1)
+    centers = _ospace(zf, mask, mask.sum(axis=1, keepdims=True))
+    radii = (np.abs(z[None, :] - centers[:, None]) * mask).sum(axis=1) / mask.sum(axis=1)
+    return np.stack([centers.real, centers.imag], axis=1), radii
+
+
+def _member_rows(
+    z: np.ndarray,
+    fc: np.ndarray,
+    fc_slow: np.ndarray,
+    dead: float,
+    centers: np.ndarray,
+    mask: np.ndarray,
+    logits: np.ndarray,
+    delta: np.ndarray,
+    weight: np.ndarray | None = None,
+    size: np.ndarray | None = None,
+    logits_inf: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Everyone's membership features for each group as rows ``(k, G, n)``
+    (:data:`MEMBER_FEATURE_NAMES`). ``fc``, ``fc_slow``: conjugated unit complex facings
+    (the same object when there is no smoothed facing); ``centers`` complex ``(G,)``,
+    ``mask`` bool ``(G, n)``, ``logits`` pair logits ``(n, n)`` (zero diagonal), ``delta``
+    complex displacements ``(n, n)`` (a -> b); ``weight``, ``size``: ``mask`` as floats and
+    its row sums ``(G, 1)`` when already at hand, ``logits_inf`` the logits with a +inf
+    diagonal. Also returns each group's ring radius (its members' mean distance to the
+    centre) ``(G,)``."""
+    out = np.empty((len(MEMBER_FEATURE_NAMES),) + mask.shape)
+    v = centers[:, None] - z  # (G, n) person -> centre
+    r = np.abs(v, out=out[0])
+    towards = v * fc
+    err = np.abs(np.arctan2(towards.imag, towards.real, out=out[3]), out=out[3])
+    err -= dead
+    np.maximum(err, 0.0, out=err)
+    if fc_slow is fc:
+        out[4] = err
+    else:
+        towards = v * fc_slow
+        slow = np.abs(np.arctan2(towards.imag, towards.real, out=out[4]), out=out[4])
+        slow -= dead
+        np.maximum(slow, 0.0, out=slow)
+    np.minimum(err, out[4], out=out[5])
+    np.multiply(err, r, out=out[6])
+    if weight is None or size is None:
+        weight = mask.astype(float)
+        size = _add(weight, axis=1, keepdims=True)
+    if logits_inf is None:
+        logits_inf = logits + _pairs(len(z)).diagonal_inf
+    ring = _add(r * weight, axis=1, keepdims=True) / size  # the members' mean distance
+    np.subtract(r, ring, out=out[1])
+    np.abs(out[1], out=out[2])
+    count = np.subtract(size, weight, out=out[9])  # members other than this person (>= 1)
+    np.divide(weight @ logits, count, out=out[7])
+    # The weakest pair logit to another member (oneself: the +inf diagonal of logits_inf).
+    _minimum(np.where(mask[:, None, :], logits_inf, np.inf), axis=2, out=out[8])
+    # Visibility: person k nearer the centre than person a whose projection on the line
+    # a -> centre falls between them (along = (k - a) . (centre - a) in (0, |v| (|v| - _TIE));
+    # nearer the centre already makes along > 0); its distance from that line. The margin
+    # matters: the other member of a pair projects exactly onto the pair's centre (the
+    # centre lies on the circle over the two), which must not count as in between.
+    seen = delta * v.conjugate()[:, :, None]  # (G, a, k)
+    between = r[:, None, :] < (r - _TIE)[:, :, None]
+    between &= seen.real < (r * (r - _TIE))[:, :, None]
+    offset = _minimum(np.where(between, np.abs(seen.imag), BLOCK_CAP * r[:, :, None]), axis=2)
+    np.divide(offset, np.maximum(r, 1e-9), out=out[10])
+    return out, ring[:, 0]
 
 
 def member_features(
@@ -965,158 +1138,119 @@ def member_features(
     """Everyone's features for membership in each group, ``(G, n, k)``
     (:data:`MEMBER_FEATURE_NAMES`).
 
-    ``centers`` (G, 2) [m] and ``member_mask`` (G, n) describe the groups, ``logits`` (n, n)
+    ``facing``, ``facing_slow`` ``(n, 2)`` unit vectors, ``centers`` (G, 2) [m] and
+    ``member_mask`` (G, n) describe the groups (at least two members each), ``logits`` (n, n)
     the pair logits (any diagonal), ``dead`` [rad] the facing error that costs nothing.
     """
-    g_count, n = member_mask.shape
-    vx = centers[:, 0:1] - xy[None, :, 0]  # (G, n) person -> centre
-    vy = centers[:, 1:2] - xy[None, :, 1]
-    r = np.hypot(vx, vy)
-    safe = np.maximum(r, 1e-9)
-    cos = np.empty((2, g_count, n))
-    cos[0] = (vx * facing[:, 0] + vy * facing[:, 1]) / safe
-    cos[1] = (vx * facing_slow[:, 0] + vy * facing_slow[:, 1]) / safe
-    err = np.maximum(np.arccos(np.minimum(np.maximum(cos, -1.0), 1.0)) - dead, 0.0)
-    mask = member_mask.astype(float)
-    size = mask.sum(axis=1, keepdims=True)
-    ring = (r * mask).sum(axis=1, keepdims=True) / size
-    # Pair logits from each person to the group's other members.
-    others = np.broadcast_to(member_mask[:, None, :], (g_count, n, n)).copy()
-    idx = np.arange(n)
-    others[:, idx, idx] = False
-    to_members = np.broadcast_to(logits[None, :, :], (g_count, n, n))
-    count = others.sum(axis=2)
-    total = np.where(others, to_members, 0.0).sum(axis=2)
-    low = np.where(others, to_members, np.inf).min(axis=2)
-    high = np.where(others, to_members, -np.inf).max(axis=2)
-    rank = np.argsort(np.argsort(r, axis=1), axis=1)
-    # Visibility: person k between person a and the centre, nearer the centre than a.
-    wx = xy[None, :, 0] - xy[:, None, 0]  # (a, k) a -> k
-    wy = xy[None, :, 1] - xy[:, None, 1]
-    along = (vx[:, :, None] * wx[None] + vy[:, :, None] * wy[None]) / np.maximum(r * r, 1e-9)[
-        :, :, None
-    ]
-    offset = np.abs(vx[:, :, None] * wy[None] - vy[:, :, None] * wx[None]) / safe[:, :, None]
-    between = (along > 0.0) & (along < 1.0) & (r[:, None, :] < r[:, :, None])
-    between[:, idx, idx] = False
-    blocker = np.min(np.where(between, offset, BLOCK_CAP), axis=2)
-    out = np.empty((g_count, n, len(MEMBER_FEATURE_NAMES)))
-    out[..., 0] = r
-    out[..., 1] = r - ring
-    out[..., 2] = np.abs(r - ring)
-    out[..., 3] = err[0]
-    out[..., 4] = err[1]
-    out[..., 5] = np.minimum(err[0], err[1])
-    out[..., 6] = err[0] * r
-    out[..., 7] = np.where(count > 0, total / np.maximum(count, 1), 0.0)
-    out[..., 8] = np.where(count > 0, low, 0.0)
-    out[..., 9] = np.where(count > 0, high, 0.0)
-    out[..., 10] = count
-    out[..., 11] = rank
-    out[..., 12] = blocker
-    out[..., 13] = blocker < MEMBER_BLOCK
-    return out
+    z = _complex(xy)
+    fc = _complex(facing).conjugate()
+    fc_slow = fc if facing_slow is facing else _complex(facing_slow).conjugate()
+    square = np.array(logits, dtype=float)
+    np.fill_diagonal(square, 0.0)
+    delta = z[None, :] - z[:, None]
+    rows, _ = _member_rows(
+        z, fc, fc_slow, dead, _complex(centers), np.asarray(member_mask, bool), square, delta
+    )
+    return np.moveaxis(rows, 0, -1)
+
+
+def _by_first_member(mask: np.ndarray) -> np.ndarray:
+    return mask[mask.argmax(axis=1).argsort(kind="stable")]
 
 
 def _affinity_groups(
-    xy: np.ndarray,
-    facing: np.ndarray,
-    facing_slow: np.ndarray,
+    z: np.ndarray,
+    f: np.ndarray,
+    f_slow: np.ndarray,
     dead: float,
-    i: np.ndarray,
-    j: np.ndarray,
+    delta: np.ndarray,
     w: np.ndarray,
     model: AffinityModel,
     bias: float,
     threshold: float,
-) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
-    """Groups from pair logits ``w`` (smoothed, without bias): their members (sorted index
-    arrays, ordered by first member), o-space centres ``(G, 2)`` and mean radii ``(G,)``.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Groups from pair logits ``w`` (smoothed, without bias; np.triu_indices order): a member
+    mask ``(G, n)`` (groups ordered by their first member), complex o-space centres ``(G,)``
+    and ring radii (members' mean distance to the centre) ``(G,)``.
 
     The correlation clustering of ``w + bias`` proposes groups; then, as GCFF alternates
     labelling and centres, each group's o-space centre is placed and everyone joins the group
     whose learned membership logit is best, when it exceeds ``threshold`` (else no group),
     until the groups stop changing (at most ``MEMBER_ITERATIONS`` times); last, groups merge
-    while a union explains its members better (:func:`_merge_groups`).
+    while a union explains its members better (:func:`_merge_groups`). ``z``, ``f``,
+    ``f_slow``: complex positions [m] and unit facings (``f_slow is f`` when there is no
+    smoothed facing); ``delta`` (n, n) complex a -> b.
     """
-    n = len(xy)
-    clusters = correlation_clustering(n, i, j, w + bias)
+    n = len(z)
+    pairs = _pairs(n)
+    logits = w[pairs.index]
+    logits.flat[pairs.diagonal] = 0.0
+    clusters = _cluster(logits + bias, w + bias, pairs)
     counts = np.bincount(clusters, minlength=n)
-    sizable = np.flatnonzero(counts >= 2)  # labels of clusters of two or more
+    sizable = (counts >= 2).nonzero()[0]  # labels of clusters of two or more
     if len(sizable) == 0:
-        return [], np.zeros((0, 2)), np.zeros(0)
-    mask = clusters[None, :] == sizable[:, None]  # (G, n)
-    mask = mask[np.argsort(np.argmax(mask, axis=1), kind="stable")]  # by first member
-    logits = np.zeros((n, n))
-    logits[i, j] = w
-    logits[j, i] = w
-    centers, _ = ospace_centers(xy, facing, mask)
+        return np.zeros((0, n), dtype=bool), np.zeros(0, dtype=complex), np.zeros(0)
+    mask = _by_first_member(clusters == sizable[:, None])
+    fc = f.conjugate()
+    fc_slow = fc if f_slow is f else f_slow.conjugate()
+    zf = np.array([z, f]).T
+    logits_inf = logits + pairs.diagonal_inf
+
+    def scores_of(groups: np.ndarray) -> tuple[np.ndarray, ...]:
+        # Membership logits for the groups and, in the same pass, for the union of every two
+        # of them (what the merge step needs once the groups settle).
+        g = len(groups)
+        if g > 1:
+            table = _pairs(g)
+            every = np.concatenate([groups, groups[table.i] | groups[table.j]])
+        else:
+            every = groups
+        weight = every.astype(float)
+        size = _add(weight, axis=1, keepdims=True)
+        centres = _ospace(zf, weight, size)
+        rows, ring = _member_rows(
+            z, fc, fc_slow, dead, centres, every, logits, delta, weight, size, logits_inf
+        )
+        scores = model.member_logits_rows(rows)
+        return scores[:g], every[g:], scores[g:], centres[:g], ring[:g]
+
+    scores: tuple[np.ndarray, ...] | None = None
     for _ in range(MEMBER_ITERATIONS):
-        scores = model.member_logits(
-            member_features(xy, facing, facing_slow, dead, centers, mask, logits)
-        )
-        best = np.argmax(scores, axis=0)
-        joined = scores[best, np.arange(n)] > threshold
-        new = (best[None, :] == np.arange(len(mask))[:, None]) & joined[None, :]
-        new = new[new.sum(axis=1) >= 2]
-        if new.shape == mask.shape and np.array_equal(new, mask):
+        scores = scores_of(mask)
+        own = scores[0]
+        joined = _maximum(own, axis=0) > threshold
+        new = (own.argmax(axis=0) == pairs.people[: len(mask)]) & joined
+        new = new[_add(new, axis=1) >= 2]
+        if new.shape == mask.shape and (new == mask).all():
             break
-        mask = new
-        if len(mask) == 0:
-            return [], np.zeros((0, 2)), np.zeros(0)
-        order = np.argsort(np.argmax(mask, axis=1), kind="stable")
-        mask = mask[order]
-        centers, _ = ospace_centers(xy, facing, mask)
-    mask, centers = _merge_groups(
-        xy, facing, facing_slow, dead, mask, centers, logits, model, threshold
-    )
-    radii = (
-        np.hypot(xy[None, :, 0] - centers[:, 0:1], xy[None, :, 1] - centers[:, 1:2]) * mask
-    ).sum(axis=1) / mask.sum(axis=1)
-    return [np.flatnonzero(row) for row in mask], centers, radii
-
-
-def _merge_groups(
-    xy: np.ndarray,
-    facing: np.ndarray,
-    facing_slow: np.ndarray,
-    dead: float,
-    mask: np.ndarray,
-    centers: np.ndarray,
-    logits: np.ndarray,
-    model: AffinityModel,
-    threshold: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Merge groups while a union explains its members better than its two parts.
-
-    GCFF's label cost prefers one o-space to two when the votes allow it; here the learned
-    membership decides: two groups merge when every member of the union clears ``threshold``
-    at the union's o-space centre and the members' summed membership logits exceed those of
-    the two groups apart (the best such merge first). A wide ring whose opposite members are
-    too far apart for their pair evidence to agree is found whole this way.
-    """
-    while len(mask) >= 2:
-        own = model.member_logits(
-            member_features(xy, facing, facing_slow, dead, centers, mask, logits)
-        )
-        own_sum = (own * mask).sum(axis=1)
-        a, b = np.triu_indices(len(mask), 1)
-        union = mask[a] | mask[b]
-        union_centers, _ = ospace_centers(xy, facing, union)
-        scores = model.member_logits(
-            member_features(xy, facing, facing_slow, dead, union_centers, union, logits)
-        )
-        clears = np.all(scores > threshold, axis=1, where=union)
-        gain = np.where(clears, (scores * union).sum(axis=1) - own_sum[a] - own_sum[b], -np.inf)
-        k = int(np.argmax(gain))
+        scores = None
+        if len(new) == 0:
+            return new, np.zeros(0, dtype=complex), np.zeros(0)
+        mask = _by_first_member(new)
+    # Merge two groups while a union explains its members better than its two parts: GCFF's
+    # label cost prefers one o-space to two when the votes allow it; here every member of
+    # the union must clear the threshold at the union's o-space centre and the members'
+    # summed membership logits must exceed those of the two groups apart (the best merge
+    # first). A wide ring whose opposite members are too far apart for their pair evidence
+    # to agree is found whole this way.
+    while True:
+        if scores is None:
+            scores = scores_of(mask)
+        own, unions, union_scores, centers, radii = scores
+        if len(mask) < 2:
+            break
+        table = _pairs(len(mask))
+        total = _add(own * mask, axis=1)
+        gain = _add(union_scores * unions, axis=1) - total[table.i] - total[table.j]
+        gain[~np.logical_and.reduce(union_scores > threshold, axis=1, where=unions)] = -np.inf
+        k = gain.argmax()
         if not gain[k] > 0.0:
             break
         keep = np.ones(len(mask), dtype=bool)
-        keep[[a[k], b[k]]] = False
-        mask = np.concatenate([mask[keep], union[k : k + 1]])
-        mask = mask[np.argsort(np.argmax(mask, axis=1), kind="stable")]
-        centers, _ = ospace_centers(xy, facing, mask)
-    return mask, centers
+        keep[[table.i[k], table.j[k]]] = False
+        mask = _by_first_member(np.concatenate([mask[keep], unions[k : k + 1]]))
+        scores = None
+    return mask, centers, radii
 
 
 def _detect_affinity(
@@ -1127,8 +1261,8 @@ def _detect_affinity(
     theta_slow: np.ndarray | None = None,
     previous_logits: np.ndarray | None = None,
 ) -> tuple[GroupDetection, np.ndarray]:
-    """Affinity detection on metric input; returns the detection and its pair logits (n, n)
-    (smoothed, without bias; NaN on the diagonal).
+    """Affinity detection on metric input; returns the detection and its pair logits
+    (smoothed, without bias; np.triu_indices order).
 
     ``previous_logits`` (n, n), NaN where unknown, are last frame's logits of the same people.
     """
@@ -1136,44 +1270,49 @@ def _detect_affinity(
     quantum = _resolve_quantum(params, theta)
     if n < 2:
         labels = np.full(n, -1, dtype=int)
-        return GroupDetection([], np.arange(n), labels, 0.0, quantum), np.full((n, n), np.nan)
-    i, j, features = pair_features(xy, theta, quantum, theta_slow)
-    w = model.logits(features)
+        return GroupDetection([], np.arange(n), labels, 0.0, quantum), np.zeros(0)
+    z = xy @ _TO_COMPLEX
+    f = np.exp(1j * theta)
+    f_slow = f if theta_slow is None else np.exp(1j * theta_slow)
+    pairs, rows, delta = _pair_rows(z, f, quantum, None if theta_slow is None else f_slow)
+    w = model._pair_w @ rows + model._pair_b  # type: ignore[attr-defined]
     if previous_logits is not None and model.memory > 0:
-        before = previous_logits[i, j]
-        known = np.isfinite(before)
-        w = np.where(known, model.memory * before + (1.0 - model.memory) * w, w)
-    facing = np.stack([np.cos(theta), np.sin(theta)], axis=1)
-    facing_slow = (
-        facing if theta_slow is None else np.stack([np.cos(theta_slow), np.sin(theta_slow)], 1)
+        before = previous_logits.take(pairs.flat)
+        w = np.where(np.isfinite(before), model.memory * before + (1.0 - model.memory) * w, w)
+    mask, centers, radii = _affinity_groups(
+        z, f, f_slow, quantum / 2.0, delta, w, model, model.bias, model.member_threshold
     )
-    members, centers, radii = _affinity_groups(
-        xy, facing, facing_slow, quantum / 2.0, i, j, w, model, model.bias, model.member_threshold
-    )
-    logits = np.full((n, n), np.nan)
-    logits[i, j] = w
-    logits[j, i] = w
-    labels = np.full(n, -1, dtype=int)
-    groups: list[DetectedGroup] = []
-    energy = 0.0
-    for k, m in enumerate(members):
-        labels[m] = k
-        inside = logits[np.ix_(m, m)][np.triu_indices(len(m), 1)] + model.bias
-        energy -= float(inside.sum())
-        groups.append(DetectedGroup(m, centers[k].copy(), float(radii[k]), -float(inside.sum())))
-    detection = GroupDetection(groups, np.flatnonzero(labels < 0), labels, energy, quantum)
-    return detection, logits
+    if len(mask) == 0:
+        return GroupDetection([], np.arange(n), np.full(n, -1), 0.0, quantum), w
+    # Each group's summed pair logits (with bias).
+    inside = (mask[:, pairs.i] & mask[:, pairs.j]) @ (w + model.bias)
+    centers_xy = centers.view(float).reshape(-1, 2)  # (x, y) rows: the complex parts
+    groups = [
+        DetectedGroup(row.nonzero()[0], centers_xy[k], float(radii[k]), -float(inside[k]))
+        for k, row in enumerate(mask)
+    ]
+    labels = _add(mask * np.arange(1, len(mask) + 1)[:, None], axis=0) - 1  # -1: no group
+    energy = -float(_add(inside))
+    detection = GroupDetection(groups, (labels < 0).nonzero()[0], labels, energy, quantum)
+    return detection, w
+
+
+_TO_COMPLEX = np.array([1.0, 1j])  # xy (n, 2) @ this: positions as complex numbers
 
 
 def _as_people(x: np.ndarray, y: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    x, y, theta = (np.asarray(a, dtype=float).ravel() for a in (x, y, theta))
-    if not len(x) == len(y) == len(theta):
-        raise ValueError(
-            f"x, y, theta must have equal lengths, got {len(x)}, {len(y)}, {len(theta)}"
-        )
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y)) and np.all(np.isfinite(theta))):
+    try:
+        people = np.array((x, y, theta), dtype=float)  # one call in the usual case
+    except ValueError:  # differing shapes: ravel each, then lengths must agree
+        parts = [np.asarray(a, dtype=float).ravel() for a in (x, y, theta)]
+        if not len(parts[0]) == len(parts[1]) == len(parts[2]):
+            lengths = ", ".join(str(len(a)) for a in parts)
+            raise ValueError(f"x, y, theta must have equal lengths, got {lengths}") from None
+        people = np.array(parts)
+    people = people.reshape(3, -1)
+    if not np.logical_and.reduce(np.isfinite(people), axis=None):
         raise ValueError("x, y and theta must be finite")
-    return np.stack([x, y], axis=1), theta
+    return people[:2].T, people[2]
 
 
 def _to_input_units(detection: GroupDetection, metres_per_unit: float) -> GroupDetection:
@@ -1227,13 +1366,17 @@ def detect(
         raise ValueError(f"metres_per_unit must be > 0, got {metres_per_unit}")
     _check_method(method)
     xy, theta = _as_people(x, y, theta)
-    xy = xy * metres_per_unit
-    params = params or GroupParams()
+    if metres_per_unit != 1.0:
+        xy = xy * metres_per_unit
+    params = params or _DEFAULT_PARAMS
     if method == "votes":
         detection, _ = _detect_metres(xy, theta, params)
     else:
         detection, _ = _detect_affinity(xy, theta, affinity or default_affinity(), params)
-    return _to_input_units(detection, metres_per_unit)
+    return _to_input_units(detection, metres_per_unit) if metres_per_unit != 1.0 else detection
+
+
+_DEFAULT_PARAMS = GroupParams()
 
 
 class PersonFollower:
@@ -1364,9 +1507,14 @@ class GroupTracker:
             prev_k = np.flatnonzero(mapping >= 0)
             cur_k = mapping[prev_k]
             previous[np.ix_(cur_k, cur_k)] = self._prev_logits[np.ix_(prev_k, prev_k)]
-            detection, self._prev_logits = _detect_affinity(
+            detection, w = _detect_affinity(
                 xy, theta, self.affinity, self.params, theta_slow, previous
             )
+            logits = np.full((len(xy), len(xy)), np.nan)
+            if len(xy) >= 2:
+                table = _pairs(len(xy))
+                logits[table.i, table.j] = logits[table.j, table.i] = w
+            self._prev_logits = logits
         else:
             detection, self._prev_cands = _detect_metres(
                 xy, theta, self.params, self._prior(mapping), theta_slow

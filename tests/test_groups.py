@@ -9,23 +9,31 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fjoin_env.config import default_config, merge_config
+from fjoin_env.recorded import ospace_center
+from fjoin_env.scene import build_scene
 from perception.group_metrics import (
     RecordingError,
     evaluate_frames,
     frame_scores,
     load_recording,
+    metres_per_unit,
 )
 from perception.groups import (
     AFFINITY,
     FEATURE_NAMES,
+    MEMBER_ITERATIONS,
     AffinityModel,
     GroupParams,
     GroupTracker,
     PersonFollower,
+    _greedy_clustering,
     correlation_clustering,
     default_affinity,
     detect,
+    member_features,
     orientation_quantum,
+    ospace_centers,
     pair_features,
 )
 from train.groups_eval import gcff_labels, main
@@ -380,3 +388,311 @@ def test_person_follower_smooths_facing_and_forgets_jumps():
     mapping, slow = follower.step(jumped, np.array([math.pi, math.pi]), ids=np.array([1, 2]))
     assert mapping.tolist() == [0, -1]
     assert slow[1] == pytest.approx(math.pi)  # the jumper starts afresh
+
+
+# -- the fast detector against a plain reference --------------------------------------------
+# perception.groups computes everything with few numpy operations for speed (complex numbers,
+# batched groups, one pass for merges). The reference below is the specification written
+# plainly, pair by pair and person by person; the fast code must give the same features and
+# groups on every recorded frame and on simulated scenes.
+def angle_to(vec: np.ndarray, facing: np.ndarray, dead: float) -> float:
+    """Angle between a vector and a unit facing beyond the dead zone (a zero vector: faced)."""
+    cross = facing[0] * vec[1] - facing[1] * vec[0]
+    return max(abs(math.atan2(cross, float(facing @ vec))) - dead, 0.0)
+
+
+def reference_facing_part(xy, i, j, f, dead):
+    """The facing-dependent features of pair (i, j) with facings ``f`` (unit vectors)."""
+    d = xy[j] - xy[i]
+    e_i, e_j = angle_to(d, f[i], dead), angle_to(-d, f[j], dead)
+    gaps = [math.hypot(*(xy[i] + s * f[i] - xy[j] - s * f[j])) for s in (0.3, 0.6, 0.9)]
+    best, radius = math.inf, 0.0
+    votes = [0.5 * (xy[i] + s * f[i] + xy[j] + s * f[j]) for s in (0.3, 0.6, 0.9)]
+    for c in [votes[0], 0.5 * (xy[i] + xy[j]), votes[1], votes[2]]:
+        worse = max(angle_to(c - xy[i], f[i], dead), angle_to(c - xy[j], f[j], dead))
+        if worse < best:
+            best, radius = worse, math.hypot(*(c - xy[i]))
+    part = [min(e_i, e_j), max(e_i, e_j), math.cos(e_i) + math.cos(e_j), *gaps, min(gaps)]
+    return part + [float(f[i] @ f[j]), best, radius], e_i + e_j
+
+
+def reference_pair_features(xy, theta, quantum, theta_slow=None):
+    n, dead = len(xy), quantum / 2.0
+    face = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    slow = face if theta_slow is None else np.stack([np.cos(theta_slow), np.sin(theta_slow)], 1)
+    rows = []
+    for i, j in zip(*np.triu_indices(n, 1)):
+        d = xy[j] - xy[i]
+        dist = math.hypot(*d)
+        now, err_sum = reference_facing_part(xy, i, j, face, dead)
+        later, _ = reference_facing_part(xy, i, j, slow, dead)
+        blocker = 2.0
+        for k in range(n):
+            w = xy[k] - xy[i]
+            if k not in (i, j) and 0.0 < float(w @ d) / dist**2 < 1.0:
+                blocker = min(blocker, abs(d[0] * w[1] - d[1] * w[0]) / dist)
+        near = np.hypot(*(xy - xy[i]).T) < 1.5
+        near &= np.hypot(*(xy - xy[j]).T) < 1.5
+        common = int(near.sum()) - int(near[i]) - int(near[j])
+        base = [dist, dist**2, *now[:7], blocker, float(quantum > 0), *now[7:], common]
+        rows.append(base + later + [dist * err_sum])
+    return np.array(rows).reshape(-1, len(FEATURE_NAMES))
+
+
+def reference_member_features(xy, theta, theta_slow, dead, center, members, logits):
+    face = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    slow = np.stack([np.cos(theta_slow), np.sin(theta_slow)], axis=1)
+    r = np.hypot(*(center - xy).T)
+    ring = r[members].mean()
+    out = []
+    for a in range(len(xy)):
+        v = center - xy[a]
+        e, es = angle_to(v, face[a], dead), angle_to(v, slow[a], dead)
+        others = [m for m in members if m != a]
+        blocker = 2.0
+        for k in range(len(xy)):
+            w = xy[k] - xy[a]
+            if k != a and r[k] < r[a] - 1e-9 and 0.0 < float(w @ v) < r[a] * (r[a] - 1e-9):
+                blocker = min(blocker, abs(v[0] * w[1] - v[1] * w[0]) / r[a])
+        pair = [logits[a, m] for m in others]
+        row = [r[a], r[a] - ring, abs(r[a] - ring), e, es, min(e, es), e * r[a]]
+        out.append(row + [np.mean(pair), min(pair), len(others), blocker])
+    return np.array(out)
+
+
+def set_partitions(items):
+    if not items:
+        yield []
+        return
+    first, rest = items[0], items[1:]
+    for p in set_partitions(rest):
+        yield [[first], *p]
+        for k in range(len(p)):
+            yield p[:k] + [[first, *p[k]]] + p[k + 1 :]
+
+
+def reference_clusters(weights):
+    """Each component of the positive-weight graph: its best partition (fewest clusters
+    first), by brute force up to 8 people, else the module's greedy search."""
+    n = len(weights)
+    seen, clusters = set(), []
+    for start in range(n):
+        if start in seen:
+            continue
+        component, stack = [], [start]
+        seen.add(start)
+        while stack:
+            a = stack.pop()
+            component.append(a)
+            for b in range(n):
+                if b not in seen and weights[a, b] > 0:
+                    seen.add(b)
+                    stack.append(b)
+        component.sort()
+        if len(component) > 8:
+            sub = _greedy_clustering(weights[np.ix_(component, component)].tolist())
+            blocks: dict[int, list[int]] = {}
+            for local, a in enumerate(component):
+                blocks.setdefault(sub[local], []).append(a)
+            clusters += list(blocks.values())
+            continue
+
+        def value(p):
+            return sum(weights[a, b] for block in p for a in block for b in block if a < b)
+
+        best = max(set_partitions(component), key=lambda p: (value(p), -len(p)))
+        clusters += [sorted(block) for block in best]
+    return clusters
+
+
+def reference_detect(xy, theta, model, theta_slow=None):
+    """Groups (sorted member lists, by first member), centres and radii, plainly."""
+    n = len(xy)
+    quantum, dead = orientation_quantum(theta), orientation_quantum(theta) / 2.0
+    slow = theta if theta_slow is None else theta_slow
+    logits = np.zeros((n, n))
+    if n >= 2:
+        i, j = np.triu_indices(n, 1)
+        w = model.logits(reference_pair_features(xy, theta, quantum, theta_slow))
+        logits[i, j] = logits[j, i] = w
+    biased = logits + model.bias
+    np.fill_diagonal(biased, 0.0)
+    groups = sorted([c for c in reference_clusters(biased) if len(c) >= 2])
+
+    def scores(group):
+        center = ospace_center(xy[group], theta[group])
+        f = reference_member_features(xy, theta, slow, dead, center, group, logits)
+        return model.member_logits(f)
+
+    for _ in range(MEMBER_ITERATIONS):
+        if not groups:
+            break
+        table = np.array([scores(g) for g in groups])
+        best, joined = table.argmax(axis=0), table.max(axis=0) > model.member_threshold
+        new = [[a for a in range(n) if best[a] == k and joined[a]] for k in range(len(groups))]
+        new = sorted([g for g in new if len(g) >= 2])
+        if new == groups:
+            break
+        groups = new
+    while len(groups) >= 2:
+        own = [scores(g)[g].sum() for g in groups]
+        best_gain, best_pair = -math.inf, None
+        for a, b in zip(*np.triu_indices(len(groups), 1)):
+            union = sorted(groups[a] + groups[b])
+            s = scores(union)[union]
+            gain = s.sum() - own[a] - own[b] if np.all(s > model.member_threshold) else -math.inf
+            if gain > best_gain:
+                best_gain, best_pair = gain, (a, b, union)
+        if not best_gain > 0:
+            break
+        a, b, union = best_pair
+        groups = sorted([g for k, g in enumerate(groups) if k not in (a, b)] + [union])
+    centers = [ospace_center(xy[g], theta[g]) for g in groups]
+    radii = [float(np.mean(np.hypot(*(xy[g] - c).T))) for g, c in zip(groups, centers)]
+    return groups, centers, radii
+
+
+def recorded_frames(step: int = 1):
+    frames = []
+    for path in sorted(DATA.rglob("*.json")):
+        rec = load_recording(path)
+        unit = metres_per_unit(rec.units)
+        frames += [(fr.xy * unit, fr.theta) for fr in rec.frames[::step]]
+    return frames
+
+
+def simulated_scenes(count: int, noise_deg: float = 8.0, seed: int = 0):
+    """Seeded generated scenes (one to three groups, outliers, no clutter) with orientation
+    noise: positions, noisy facings, the generated groups."""
+    config = merge_config(
+        default_config(),
+        {"scene": {"n_groups": [1, 3], "clutter": [0, 0]}, "room": {"size": [12.0, 12.0]}},
+    )
+    scenes = []
+    for k in range(count):
+        rng = np.random.default_rng(seed + k)
+        scene = build_scene(config, rng)
+        yaw = scene.body_yaw + rng.normal(0.0, math.radians(noise_deg), scene.n_people)
+        scenes.append((scene.positions, yaw, [sorted(map(int, g.members)) for g in scene.groups]))
+    return scenes
+
+
+def assert_same_as_reference(xy, theta, model):
+    fast = detect(xy[:, 0], xy[:, 1], theta, affinity=model)
+    groups, centers, radii = reference_detect(xy, theta, model)
+    assert fast.member_lists() == groups
+    for g, c, r in zip(fast.groups, centers, radii):
+        np.testing.assert_allclose(g.center, c, atol=1e-9)
+        assert g.radius == pytest.approx(r, abs=1e-9)
+    assert sorted(fast.singletons.tolist()) == sorted(
+        set(range(len(xy))) - {m for g in groups for m in g}
+    )
+
+
+def test_pair_and_member_features_match_the_reference():
+    rng = np.random.default_rng(5)
+    frames = recorded_frames(step=25) if DATA.is_dir() else []
+    frames += [(xy, th) for xy, th, _ in simulated_scenes(20)]
+    for xy, theta in frames:
+        q = orientation_quantum(theta)
+        slow = theta + rng.normal(0.0, 0.4, len(theta))
+        for theta_slow in (None, slow):
+            _, _, fast = pair_features(xy, theta, q, theta_slow)
+            np.testing.assert_allclose(
+                fast, reference_pair_features(xy, theta, q, theta_slow), atol=1e-9
+            )
+        members = sorted(rng.choice(len(xy), size=min(3, len(xy)), replace=False).tolist())
+        center = ospace_center(xy[members], theta[members])
+        logits = rng.normal(size=(len(xy), len(xy)))
+        logits = logits + logits.T
+        facing = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+        slow_facing = np.stack([np.cos(slow), np.sin(slow)], axis=1)
+        mask = np.zeros((1, len(xy)), dtype=bool)
+        mask[0, members] = True
+        centers, _ = ospace_centers(xy, facing, mask)
+        np.testing.assert_allclose(centers[0], center, atol=1e-12)
+        fast_m = member_features(xy, facing, slow_facing, q / 2, centers, mask, logits)[0]
+        slow_ref = reference_member_features(xy, theta, slow, q / 2, center, members, logits)
+        np.testing.assert_allclose(fast_m, slow_ref, atol=1e-9)
+
+
+@pytest.mark.skipif(not DATA.is_dir(), reason="shared recorded data not present")
+def test_detect_matches_the_reference_on_recorded_frames():
+    model = default_affinity()
+    for xy, theta in recorded_frames(step=4):
+        assert_same_as_reference(xy, theta, model)
+
+
+def test_detect_matches_the_reference_on_simulated_scenes():
+    model = default_affinity()
+    for xy, theta, _ in simulated_scenes(60):
+        assert_same_as_reference(xy, theta, model)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not DATA.is_dir(), reason="shared recorded data not present")
+def test_detect_matches_the_reference_everywhere():
+    # The default model on every recorded frame and 200 scenes; each cross-validation model
+    # on every third recorded frame (about 25 s).
+    frames = recorded_frames() + [(xy, th) for xy, th, _ in simulated_scenes(200)]
+    for xy, theta in frames:
+        assert_same_as_reference(xy, theta, default_affinity())
+    for folds in AFFINITY["cv"].values():
+        for entry in folds.values():
+            model = AffinityModel.from_dict(entry)
+            for xy, theta in recorded_frames(step=3):
+                assert_same_as_reference(xy, theta, model)
+
+
+def test_clustering_is_exact_on_small_components():
+    rng = np.random.default_rng(11)
+    for n in (3, 5, 7, 9):
+        for _ in range(20):
+            w = rng.normal(size=(n, n))
+            w = np.triu(w, 1)
+            w = w + w.T
+            i, j = np.triu_indices(n, 1)
+            labels = correlation_clustering(n, i, j, w[i, j])
+            value = sum(w[a, b] for a, b in zip(i, j) if labels[a] == labels[b])
+            best = sum(w[a, b] for c in reference_clusters(w) for a in c for b in c if a < b)
+            assert value == pytest.approx(best)
+
+
+def test_default_detector_finds_simulated_groups():
+    """200 seeded generated scenes (1-3 groups of every formation, outliers near groups,
+    walkers), facings with 8 deg noise: the protocol at T = 1 and whole scenes right."""
+    scenes = simulated_scenes(200, noise_deg=8.0)
+    truths, found, exact = [], [], 0
+    for xy, yaw, groups in scenes:
+        det = detect(xy[:, 0], xy[:, 1], yaw).member_lists()
+        truths.append(groups)
+        found.append(det)
+        exact += sorted(groups) == sorted(det)
+    result = evaluate_frames(truths, found)
+    # Measured 0.990 / 0.995 (T = 1 / 2/3) and 97 % whole scenes (docs/groups.md).
+    assert result["T1"].f1 >= 0.96
+    assert result["T2/3"].f1 >= 0.97
+    assert exact / len(scenes) >= 0.92
+    noisier = simulated_scenes(100, noise_deg=12.0, seed=1000)
+    result = evaluate_frames(
+        [g for *_, g in noisier],
+        [detect(xy[:, 0], xy[:, 1], yaw).member_lists() for xy, yaw, _ in noisier],
+    )
+    assert result["T1"].f1 >= 0.93
+
+
+def test_detect_is_fast():
+    """The Perceiver calls detect() every frame: p50 CPU time on up to ten people, one thread.
+    Measured about 0.2 ms on a loaded 2-core machine (docs/groups.md); the bound here only
+    catches gross regressions."""
+    import time
+
+    scenes = [(xy, yaw) for xy, yaw, _ in simulated_scenes(40) if len(xy) <= 10]
+    for xy, yaw in scenes[:3]:
+        detect(xy[:, 0], xy[:, 1], yaw)
+    times = []
+    for xy, yaw in scenes * 3:
+        start = time.thread_time()
+        detect(xy[:, 0], xy[:, 1], yaw)
+        times.append(time.thread_time() - start)
+    assert float(np.median(times)) < 1e-3

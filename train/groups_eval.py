@@ -311,8 +311,10 @@ class FrameSample:
 
     ids: np.ndarray
     xy: np.ndarray  # (n, 2) [m]
-    facing: np.ndarray  # (n, 2)
-    facing_slow: np.ndarray  # (n, 2) the follower's smoothed facing
+    z: np.ndarray  # (n,) the same as complex numbers
+    f: np.ndarray  # (n,) unit complex facings
+    f_slow: np.ndarray  # (n,) the follower's smoothed facings
+    delta: np.ndarray  # (n, n) complex displacements a -> b
     mapping: np.ndarray  # previous frame's index -> this frame's index (-1: gone)
     dead: float  # [rad] half the orientation quantum
     i: np.ndarray
@@ -338,17 +340,20 @@ def frame_samples(split: Split, scale: float | None = None) -> list[FrameSample]
         same = (label[i] == label[j]) & (label[i] >= 0)
         masks = [label == k for k in range(len(fr.groups))]
         mask = np.array([m for m in masks if m.sum() >= 2]).reshape(-1, len(fr.ids))
+        z = xy[:, 0] + 1j * xy[:, 1]
         out.append(
             FrameSample(
                 fr.ids,
                 xy,
-                np.stack([np.cos(fr.theta), np.sin(fr.theta)], axis=1),
-                np.stack([np.cos(theta_slow), np.sin(theta_slow)], axis=1),
+                z,
+                np.exp(1j * fr.theta),
+                np.exp(1j * theta_slow),
+                z[None, :] - z[:, None],
                 mapping,
                 quantum / 2.0,
                 i,
                 j,
-                features,
+                np.ascontiguousarray(features),
                 same.astype(int),
                 fr.groups,
                 mask,
@@ -393,10 +398,10 @@ def stream_groups(
         if len(fs.ids) < 2:
             out.append([])
             continue
-        members, _, _ = _affinity_groups(
-            fs.xy, fs.facing, fs.facing_slow, fs.dead, fs.i, fs.j, w, model, bias, threshold
+        mask, _, _ = _affinity_groups(
+            fs.z, fs.f, fs.f_slow, fs.dead, fs.delta, w, model, bias, threshold
         )
-        out.append([[int(fs.ids[k]) for k in m] for m in members])
+        out.append([[int(fs.ids[k]) for k in np.flatnonzero(row)] for row in mask])
     return out
 
 
@@ -412,8 +417,10 @@ def _member_samples(
         n = len(fs.ids)
         w = np.zeros((n, n))
         w[fs.i, fs.j] = w[fs.j, fs.i] = model.logits(fs.features)
-        centers, _ = ospace_centers(fs.xy, fs.facing, fs.group_mask)
-        f = member_features(fs.xy, fs.facing, fs.facing_slow, fs.dead, centers, fs.group_mask, w)
+        xy_facing = np.stack([fs.f.real, fs.f.imag], axis=1)
+        slow_facing = np.stack([fs.f_slow.real, fs.f_slow.imag], axis=1)
+        centers, _ = ospace_centers(fs.xy, xy_facing, fs.group_mask)
+        f = member_features(fs.xy, xy_facing, slow_facing, fs.dead, centers, fs.group_mask, w)
         features.append(f.reshape(-1, f.shape[-1]))
         labels.append(fs.group_mask.reshape(-1))
     if not features:
