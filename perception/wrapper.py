@@ -9,9 +9,10 @@ The camera sees 69 degrees; a robot walking round a group looks away from it. So
 keeps a *map* in the odometry frame (the env's ``odometry``: the robot's start pose):
 
 * **People tracks.** Each frame's person estimates are matched to tracks (nearest, within
-  ``match_gate``) and blended in (``blend``); unmatched estimates start tracks. A track
-  seen no more for ``forget_s`` is dropped (``member_forget_s`` for members of the target
-  group, who stand still).
+  ``match_gate``) and blended in (``blend``); unmatched estimates start tracks. A track the
+  camera looks at but no longer finds for ``forget_s`` is dropped (``member_forget_s`` for
+  members of the target group, who stand still); out of view it is kept (the robot may be
+  turning or backing toward that person) for ``OUT_OF_VIEW_FORGET_S``.
 * **Groups** come from the world-frame group detector run on all tracks, so members seen
   from earlier viewpoints still count; the target group is the one nearest the previous
   target's centre (the nearest well-seen group at first).
@@ -51,6 +52,9 @@ OBSTACLE_MIN_HEIGHT = 0.12  # [m] above the floor
 OBSTACLE_MAX_HEIGHT = 2.2  # [m]
 OBSTACLE_CELL = 0.2  # [m] obstacle points are kept one per cell of this size
 BODY_OF_TRACK = 0.7  # [m] a person's pixels this close to a track are that track's body (arms too)
+OUT_OF_VIEW_FORGET_S = 30.0  # [s] a person out of view is forgotten after this long
+VIEW_MARGIN = math.radians(5.0)  # [rad] inside the field of view's edge, a person is in view
+VIEW_RANGE = (0.6, 7.0)  # [m] distances at which a person in the field of view is detected
 CONFIRM_SEEN = 3  # a track counts once seen in this many frames (ghost detections do not)
 MERGE_DISTANCE = 0.35  # [m] tracks closer than this are merged
 CENTER_BLEND = 0.2  # weight of a new o-space centre estimate in the smoothed one
@@ -86,6 +90,7 @@ class Track:
     confidence: float
     last_seen: float  # [s]
     seen: int = 1
+    missed: float = 0.0  # [s] in the camera's view but not detected, since last seen
 
 
 class PerceptionObservation(gym.Wrapper):
@@ -112,6 +117,7 @@ class PerceptionObservation(gym.Wrapper):
             CameraMount.from_camera_config(base.config["camera"]),
             robot_radius=float(base.config["robot"]["radius"]),
         )
+        self.half_fov = math.atan2(camera.intrinsics.width / 2.0, camera.intrinsics.fx)
         self.max_range = float(base.config["observation"]["max_range"])
         self.dt = float(base.config["physics"]["dt"])
         self.match_gate = match_gate
@@ -188,13 +194,19 @@ class PerceptionObservation(gym.Wrapper):
             t.confidence = max(t.confidence * 0.9, person.confidence)
             t.last_seen = self.time_s
             t.seen += 1
+            t.missed = 0.0
             used.add(best)
+        for k, t in enumerate(self.tracks):
+            if k not in used and self._in_view(t.xy, pose):
+                t.missed += self.dt
         keep: list[int] = []
         for k, t in enumerate(self.tracks):
+            if t.seen < CONFIRM_SEEN and self.time_s - t.last_seen > self.dt * CONFIRM_SEEN * 2:
+                continue  # a ghost detection
+            # Only looking where someone was and not finding them says they left: someone
+            # behind the robot is kept (it may be about to drive into them).
             limit = self.member_forget_s if k in self.target_members else self.forget_s
-            if t.seen < CONFIRM_SEEN:
-                limit = min(limit, self.dt * CONFIRM_SEEN * 2)
-            if self.time_s - t.last_seen > limit:
+            if t.missed > limit or self.time_s - t.last_seen > OUT_OF_VIEW_FORGET_S:
                 continue
             # Two tracks closer than two people can stand are one person seen twice.
             twin = next(
@@ -206,6 +218,15 @@ class PerceptionObservation(gym.Wrapper):
                 keep[keep.index(twin)] = k
         self.target_members = {keep.index(k) for k in self.target_members if k in keep}
         self.tracks = [self.tracks[k] for k in keep]
+
+    def _in_view(self, xy: np.ndarray, pose: tuple[float, float, float]) -> bool:
+        x, y, yaw = pose
+        dx, dy = float(xy[0]) - x, float(xy[1]) - y
+        bearing = abs(math.remainder(math.atan2(dy, dx) - yaw, 2.0 * math.pi))
+        return (
+            bearing < self.half_fov - VIEW_MARGIN
+            and VIEW_RANGE[0] < math.hypot(dx, dy) < VIEW_RANGE[1]
+        )
 
     def _update_obstacles(
         self, frame: Any, estimate: SceneEstimate, pose: tuple[float, float, float]
