@@ -54,3 +54,44 @@ def test_same_seed_same_observations():
 def test_needs_the_ego_observation():
     with pytest.raises(ValueError, match="ego"):
         PerceptionObservation(JoinEnv())
+
+
+def _world(env, xy):
+    x0, y0, yaw0 = env.unwrapped.start_pose
+    c, s = np.cos(yaw0), np.sin(yaw0)
+    return np.array([x0 + c * xy[0] - s * xy[1], y0 + s * xy[0] + c * xy[1]])
+
+
+def test_people_are_tracks_not_obstacles():
+    env = make({"scene": {"outliers": [0, 0], "clutter": [0, 0], "formations": ["triangle"]}})
+    for seed in range(3):
+        env.reset(seed=seed)
+        for _ in range(10):
+            env.step(np.zeros(2, dtype=np.float32))
+        people = env.unwrapped.scene.positions
+        points = [_world(env, v[:2]) for v in env.obstacles.values()]
+        assert env.tracks, "the group in view is tracked"
+        for p in points:
+            # Body pixels lie within 0.3 m of a person's centre; none may be an obstacle.
+            assert np.hypot(*(people - p).T).min() > 0.3
+
+
+def test_someone_out_of_view_is_not_forgotten():
+    env = make({"scene": {"outliers": [0, 0], "clutter": [0, 0], "formations": ["L-shaped"]}})
+    env.reset(seed=1)
+    for _ in range(10):
+        env.step(np.zeros(2, dtype=np.float32))
+    seen = len(env.tracks)
+    assert seen >= 2
+    for _ in range(60):  # turn away for 6 s, twice the time a person in view is forgotten
+        env.step(np.array([0.0, 1.0], dtype=np.float32))
+        if (
+            abs(
+                np.remainder(env.unwrapped.pose[2] - env.unwrapped.start_pose[2], 2 * np.pi) - np.pi
+            )
+            < 0.5
+        ):
+            break
+    for _ in range(40):
+        env.step(np.zeros(2, dtype=np.float32))
+    assert len(env.tracks) >= seen

@@ -1,0 +1,89 @@
+"""Where a group's o-space is, from its members' positions and facings (perception.ospace)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fjoin_env.config import default_config, merge_config
+from fjoin_env.formations import FORMATIONS
+from fjoin_env.scene import build_scene
+from perception.ospace import absorb, ospace_center
+
+
+def facing(xy: np.ndarray, center: np.ndarray) -> np.ndarray:
+    rel = center - xy
+    return np.arctan2(rel[:, 1], rel[:, 0])
+
+
+def test_ring_centre_is_the_circle_through_the_members():
+    center = np.array([2.0, -1.0])
+    ang = np.radians([10.0, 80.0, 170.0, 250.0, 320.0])
+    xy = center + 1.1 * np.stack([np.cos(ang), np.sin(ang)], 1)
+    votes = center + [0.3, 0.2]  # the detector's centre, off by 0.36 m
+    np.testing.assert_allclose(ospace_center(xy, facing(xy, center), votes), center, atol=1e-9)
+
+
+def test_one_member_seen_from_behind_does_not_spoil_the_ring():
+    center = np.zeros(2)
+    ang = np.radians([90.0, 180.0, 270.0])
+    xy = 0.9 * np.stack([np.cos(ang), np.sin(ang)], 1)
+    yaw = facing(xy, center)
+    yaw[1] += math.pi  # orientation estimate flipped
+    np.testing.assert_allclose(ospace_center(xy, yaw, center + 0.4), center, atol=1e-9)
+    yaw[0] += math.pi  # two of three wrong: not a conversation circle, keep the votes
+    np.testing.assert_allclose(ospace_center(xy, yaw, center + 0.4), center + 0.4)
+
+
+@pytest.mark.parametrize(
+    ("xy", "yaw", "expected"),
+    [
+        # face to face: between them
+        ([[0.0, 0.6], [0.0, -0.6]], [-math.pi / 2, math.pi / 2], [0.0, 0.0]),
+        # L-shaped: the right angle's corner, on the side they face
+        ([[-1.0, 0.0], [0.0, -1.0]], [0.0, math.pi / 2], [0.0, 0.0]),
+        # side by side, facing +x: the shared space 0.55 m in front
+        ([[0.0, 0.45], [0.0, -0.45]], [-0.2, 0.2], [0.55, 0.0]),
+    ],
+)
+def test_pair_centre_follows_the_pair_shape(xy, yaw, expected):
+    got = ospace_center(np.array(xy), np.array(yaw), np.array(expected) + [0.2, -0.1])
+    np.testing.assert_allclose(got, expected, atol=1e-9)
+
+
+def test_on_generated_groups_the_centre_is_within_a_few_centimetres():
+    config = default_config()
+    rng = np.random.default_rng(0)
+    for kind in FORMATIONS:
+        errors = []
+        for seed in range(40):
+            kind_config = merge_config(config, {"scene": {"formations": [kind]}})
+            scene = build_scene(kind_config, np.random.default_rng(seed))
+            g = scene.target
+            yaw = scene.body_yaw[g.members] + rng.normal(0.0, math.radians(6.0), len(g.members))
+            got = ospace_center(scene.positions[g.members], yaw, g.center + [0.25, 0.0])
+            errors.append(float(np.hypot(*(got - g.center))))
+        # Side by side, the depth of the shared space is unobservable (0.45-0.65 m).
+        assert np.median(errors) < (0.1 if kind == "side-by-side" else 0.06), kind
+
+
+def test_degenerate_input_keeps_the_votes():
+    votes = np.array([1.0, 2.0])
+    np.testing.assert_allclose(ospace_center(np.zeros((1, 2)), np.zeros(1), votes), votes)
+    line = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    np.testing.assert_allclose(ospace_center(line, np.zeros(3), votes), votes)
+    nan = np.array([[0.0, np.nan], [1.0, 0.0]])
+    np.testing.assert_allclose(ospace_center(nan, np.zeros(2), votes), votes)
+    with pytest.raises(ValueError, match="2 positions but 3 orientations"):
+        ospace_center(np.zeros((2, 2)), np.zeros(3), votes)
+
+
+def test_absorb_regrows_a_split_circle_and_leaves_people_facing_away():
+    center = np.zeros(2)
+    ang = np.radians(np.arange(0.0, 360.0, 60.0))
+    ring = 1.2 * np.stack([np.cos(ang), np.sin(ang)], 1)
+    away = np.array([[0.0, 2.0]])  # beside the circle, facing away from it
+    xy = np.vstack([ring, away])
+    yaw = np.concatenate([facing(ring, center), [math.pi / 2]])
+    grown = absorb(xy, yaw, [0, 1, 2], [[3, 4], [5], [6]])
+    assert sorted(grown) == [0, 1, 2, 3, 4, 5]
