@@ -15,8 +15,8 @@ depth) say more than their estimated orientations:
   from their midpoint, on the side they face; side by side, it is the shared space
   ``SIDE_BY_SIDE_DEPTH`` in front of their midpoint, square to the line through them.
 
-A ring that does not fit (wider than ``MAX_RING``, members facing away from it) or a centre
-far from the votes' keeps the detector's centre.
+A ring that does not fit (wider than ``MAX_RING``, members facing away from it) or a pair's
+centre far from the votes' keeps the detector's centre.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from fjoin_env.formations import recognise
 SIDE_BY_SIDE_DEPTH = 0.55  # [m] shared space in front of a side-by-side pair (they keep 0.45-0.65)
 MAX_RING = 2.5  # [m] a fitted ring wider than this is not a conversation circle
 FACING_LIMIT = math.radians(60.0)  # [rad] members must face the fitted centre within this
-MAX_SHIFT = 0.8  # [m] a geometric centre this far from the votes' is not trusted
+MAX_SHIFT = 0.8  # [m] a pair's centre this far from the votes' is not trusted
 
 
 def ospace_center(xy: np.ndarray, yaw: np.ndarray, votes_center: np.ndarray) -> np.ndarray:
@@ -47,13 +47,12 @@ def ospace_center(xy: np.ndarray, yaw: np.ndarray, votes_center: np.ndarray) -> 
     if len(xy) < 2 or not (np.isfinite(xy).all() and np.isfinite(yaw).all()):
         return votes_center
     if len(xy) == 2:
-        # Which of the three pair shapes, and on which side, is all the facings decide.
+        # Which of the three pair shapes, and on which side, is all the facings decide; a
+        # pair's centre far from the votes means they decided wrong.
         center = _pair_center(xy, yaw)
-    else:
-        center = _ring_center(xy)
-        if center is None or not _faced(xy, yaw, center):
-            return votes_center
-    if math.hypot(*(center - votes_center)) > MAX_SHIFT:
+        return votes_center if math.hypot(*(center - votes_center)) > MAX_SHIFT else center
+    center = _ring_center(xy)
+    if center is None or not _faced(xy, yaw, center):
         return votes_center
     return center
 
@@ -81,7 +80,9 @@ def _ring_center(xy: np.ndarray) -> np.ndarray | None:
     # Kasa's fit: x^2 + y^2 = 2 a x + 2 b y + c, linear in (a, b, c).
     design = np.column_stack([2.0 * xy, np.ones(len(xy))])
     target = (xy**2).sum(axis=1)
-    (a, b, c), *_ = np.linalg.lstsq(design, target, rcond=None)
+    (a, b, c), _, rank, _ = np.linalg.lstsq(design, target, rcond=None)
+    if rank < 3:  # people in a line stand on no circle
+        return None
     radius2 = c + a * a + b * b
     if not np.isfinite(radius2) or radius2 <= 0.0 or radius2 > MAX_RING**2:
         return None

@@ -16,6 +16,8 @@ keeps a *map* in the odometry frame (the env's ``odometry``: the robot's start p
 * **Groups** come from the world-frame group detector run on all tracks, so members seen
   from earlier viewpoints still count; the target group is the one nearest the previous
   target's centre (the nearest well-seen group at first).
+* **Ghosts**: a person whose estimated distance disagrees with the depth of their own mask
+  pixels (keypoints on an occluder in front of them) is not tracked in that frame.
 * **Obstacles**: depth pixels above the floor that are not on a detected person, as ground
   points, kept for ``obstacle_memory_s``.
 
@@ -52,6 +54,9 @@ OBSTACLE_MIN_HEIGHT = 0.12  # [m] above the floor
 OBSTACLE_MAX_HEIGHT = 2.2  # [m]
 OBSTACLE_CELL = 0.2  # [m] obstacle points are kept one per cell of this size
 BODY_OF_TRACK = 0.7  # [m] a person's pixels this close to a track are that track's body (arms too)
+MASK_STRIDE = 4  # [px] person-mask sub-sampling for the depth check
+MASK_MIN_PIXELS = 6  # sub-sampled mask pixels a depth check needs
+MASK_DEPTH_TOLERANCE = 0.5  # [m] estimated distance against the person's own pixels' depth
 OUT_OF_VIEW_FORGET_S = 30.0  # [s] a person out of view is forgotten after this long
 VIEW_MARGIN = math.radians(5.0)  # [rad] inside the field of view's edge, a person is in view
 VIEW_RANGE = (0.6, 7.0)  # [m] distances at which a person in the field of view is detected
@@ -159,16 +164,49 @@ class PerceptionObservation(gym.Wrapper):
         estimate = self.perceiver.perceive(frame, self.rng)
         self.last_estimate = estimate
         self._pose_xy = np.array(pose[:2])
-        self._update_tracks(estimate, pose)
+        self._update_tracks(estimate, pose, self._placed_right(estimate, frame))
         self._update_obstacles(frame, estimate, pose)
         group = self._target_group()
         return self._vector(group, pose, (float(odo[4]), float(odo[5])))
 
-    def _update_tracks(self, estimate: SceneEstimate, pose: tuple[float, float, float]) -> None:
+    def _placed_right(self, estimate: SceneEstimate, frame: Any) -> list[bool]:
+        """Whether each person's estimated distance agrees with their own pixels' depth.
+
+        A person half hidden behind another can have keypoints on the occluder's pixels, and
+        then a position between the two (in a circle: a ghost in the o-space). Their person
+        mask's median depth says how far they really are.
+        """
+        instances = np.asarray(frame.instances)
+        labels = instances[::MASK_STRIDE, ::MASK_STRIDE]
+        depth = np.asarray(frame.depth)[::MASK_STRIDE, ::MASK_STRIDE]
+        origin = self.perceiver.projector.origin
+        forward = self.perceiver.projector.rot[2]  # the optical axis in the robot frame
+        verdicts = []
+        for person in estimate.people:
+            label = _instances_of_poses(instances, [person.pose])
+            if label.size == 0:
+                verdicts.append(True)  # nothing to check against
+                continue
+            d = depth[labels == label[0]]
+            d = d[d > 0.05]
+            if d.size < MASK_MIN_PIXELS:
+                verdicts.append(True)
+                continue
+            # Depth is along the optical axis: compare the estimate's own (at camera height).
+            along = (person.position[0] - origin[0]) * forward[0]
+            along += (person.position[1] - origin[1]) * forward[1]
+            verdicts.append(abs(along - float(np.median(d))) < MASK_DEPTH_TOLERANCE)
+        return verdicts
+
+    def _update_tracks(
+        self, estimate: SceneEstimate, pose: tuple[float, float, float], placed: list[bool]
+    ) -> None:
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
         used: set[int] = set()
-        for person in estimate.people:
+        for person, right in zip(estimate.people, placed):
+            if not right:
+                continue
             px, py = person.position
             xy = np.array([x + c * px - s * py, y + s * px + c * py])
             world_yaw = person.yaw + yaw
