@@ -62,6 +62,7 @@ VIEW_MARGIN = math.radians(5.0)  # [rad] inside the field of view's edge, a pers
 VIEW_RANGE = (0.6, 7.0)  # [m] distances at which a person in the field of view is detected
 CONFIRM_SEEN = 3  # a track counts once seen in this many frames (ghost detections do not)
 MERGE_DISTANCE = 0.35  # [m] tracks closer than this are merged
+CANDIDATE_GAP_TOLERANCE = math.radians(10.0)  # [rad] gaps this close to the widest are spots
 CENTER_BLEND = 0.2  # weight of a new o-space centre estimate in the smoothed one
 SPOT_BLEND = 0.25  # weight of a new joining-spot estimate, far from the spot
 SPOT_LOCK_DISTANCE = 2.0  # [m] closer than this, new estimates move the spot ever less
@@ -424,10 +425,14 @@ class PerceptionObservation(gym.Wrapper):
         members: set[int] = set()
         if group is not None:
             center = group["center"]
+            # Only gaps about as wide as the widest are candidates: estimated positions make a
+            # circle's other gaps look nearly as wide, and the spot sticks to the candidate
+            # chosen before.
             spots = joining_spots(
                 group["xy"],
                 center,
                 robot_radius=float(self.env.unwrapped.config["robot"]["radius"]),
+                tolerance=CANDIDATE_GAP_TOLERANCE,
             )
             spots = self._clear_of_everyone(spots, center)
             spot = self._smoothed_spot(spots, center, (x, y))
