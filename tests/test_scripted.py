@@ -76,3 +76,37 @@ def test_dead_reckons_a_lost_group():
     action, state = controller.predict(lost, state)
     # It turns toward where the group was (to its left).
     assert action[1] > 0 and math.isclose(state[0].center[1], 1.0, abs_tol=0.05)
+
+
+def test_walks_to_a_new_viewpoint_after_a_fruitless_full_turn():
+    controller = ScriptedJoinController()
+    obs = np.zeros(O.SIZE, dtype=np.float32)
+    obs[O.VELOCITY.start + 1] = 0.72  # turning in place, as the search does
+    state, forward = None, []
+    for _ in range(120):
+        action, state = controller.predict(obs, state)
+        forward.append(float(action[0]))
+    # A full turn (2 pi / 0.72 rad/s = 87 steps) in place, then it walks.
+    assert max(forward[:80]) == 0.0 and max(forward[80:]) > 0.5
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", fjoin_env.FORMATIONS)
+def test_joins_on_perception(kind):
+    from perception.wrapper import PerceptionObservation
+
+    seed = fjoin_env.FORMATIONS.index(kind)  # the evaluation's first episode of each kind
+    env = PerceptionObservation(
+        JoinEnv(observation="ego", config={"scene": {"formations": [kind]}})
+    )
+    controller = ScriptedJoinController()
+    obs, info = env.reset(seed=seed)
+    state = None
+    for _ in range(600):
+        action, state = controller.predict(obs, state)
+        obs, _, terminated, _, info = env.step(action)
+        if terminated:
+            break
+    assert info["success"] and not info["collision"]
+    assert info["ospace_intrusion_steps"] == 0
+    assert info["stopping_distance_error"] < 0.25
