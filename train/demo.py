@@ -3,8 +3,9 @@ saved as a GIF (top-down view beside the robot's ego view with the detected skel
 perceived group, formation and viewing angle), and its joining metrics.
 
 Perception runs on every frame and is drawn in magenta. ``--drive`` says what the controller
-acts on: ``oracle`` (the default for now: ground truth) or ``perception`` (the Perceiver's
-estimates, through :class:`perception.wrapper.PerceptionObservation`). ``--ego`` also saves a
+acts on: ``perception`` (the default: the Perceiver's estimates, through
+:class:`perception.wrapper.PerceptionObservation`, as on a real robot) or ``oracle`` (ground
+truth, the upper bound). ``--ego`` also saves a
 PNG of the first ego frame with the detected skeletons and their scores; ``--scene FILE:FRAME``
 joins a recorded group.
 """
@@ -41,8 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--drive",
         choices=("oracle", "perception"),
-        default="oracle",
-        help="what the controller acts on (default oracle: ground truth)",
+        default="perception",
+        help="what the controller acts on (default perception; oracle: ground truth)",
     )
     parser.add_argument(
         "--out",
