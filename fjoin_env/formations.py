@@ -264,7 +264,14 @@ def make_truth(
         center=center,
         radius=ring_radius(positions, center),
         join_yaw=float(join_yaw),
-        spots=joining_spots(positions, center, robot_radius=robot_radius),
+        spots=joining_spots(
+            positions,
+            center,
+            robot_radius=robot_radius,
+            # Face to face is point-symmetric: both sides are joining gaps, whatever the
+            # placement noise does to their widths.
+            tolerance=math.pi if kind == "face-to-face" else JOIN_GAP_TOLERANCE,
+        ),
     )
 
 

@@ -16,6 +16,9 @@ keeps a *map* in the odometry frame (the env's ``odometry``: the robot's start p
 * **Groups** come from the world-frame group detector run on all tracks, so members seen
   from earlier viewpoints still count; the target group is the one nearest the previous
   target's centre (the nearest well-seen group at first).
+* **Spots looked at**: a candidate joining spot the camera sees taken (its depth is someone
+  standing there: a member perception had missed) is ruled out for ``TAKEN_MEMORY_S``; one
+  it has seen free (it saw past it) is preferred over one it has never looked at.
 * **Ghosts**: a person whose estimated distance disagrees with the depth of their own mask
   pixels (keypoints on an occluder in front of them) is not tracked in that frame.
 * **Obstacles**: depth pixels above the floor that are not on a detected person, as ground
@@ -63,6 +66,9 @@ VIEW_RANGE = (0.6, 7.0)  # [m] distances at which a person in the field of view 
 CONFIRM_SEEN = 3  # a track counts once seen in this many frames (ghost detections do not)
 MERGE_DISTANCE = 0.35  # [m] tracks closer than this are merged
 CANDIDATE_GAP_TOLERANCE = math.radians(10.0)  # [rad] gaps this close to the widest are spots
+SPOT_PROBE_HEIGHT = 0.9  # [m] a spot is looked at at a standing person's waist
+SPOT_PROBE_MARGIN = 0.3  # [m] depth within this of the spot's: someone stands there
+TAKEN_MEMORY_S = 10.0  # [s] a spot seen taken stays ruled out this long
 CENTER_BLEND = 0.2  # weight of a new o-space centre estimate in the smoothed one
 SPOT_BLEND = 0.25  # weight of a new joining-spot estimate, far from the spot
 SPOT_LOCK_DISTANCE = 2.0  # [m] closer than this, new estimates move the spot ever less
@@ -148,6 +154,10 @@ class PerceptionObservation(gym.Wrapper):
         self.spot: np.ndarray | None = None
         self.candidate: np.ndarray | None = None  # a far new spot estimate being confirmed
         self.candidate_frames = 0
+        # Places the camera looked at: spots seen free (it saw past them) or taken (someone
+        # stands there), in the odometry frame.
+        self.seen_free: list[np.ndarray] = []
+        self.seen_taken: list[tuple[np.ndarray, float]] = []
         self.time_s = 0.0
         self.last_estimate: SceneEstimate | None = None
         return self._observe(obs, info), info
@@ -168,7 +178,7 @@ class PerceptionObservation(gym.Wrapper):
         self._update_tracks(estimate, pose, self._placed_right(estimate, frame))
         self._update_obstacles(frame, estimate, pose)
         group = self._target_group()
-        return self._vector(group, pose, (float(odo[4]), float(odo[5])))
+        return self._vector(group, pose, (float(odo[4]), float(odo[5])), frame)
 
     def _placed_right(self, estimate: SceneEstimate, frame: Any) -> list[bool]:
         """Whether each person's estimated distance agrees with their own pixels' depth.
@@ -408,11 +418,52 @@ class PerceptionObservation(gym.Wrapper):
         heading = math.atan2(center[1] - self.spot[1], center[0] - self.spot[0])
         return np.array([self.spot[0], self.spot[1], heading])
 
+    def _look_at_spots(
+        self, spots: np.ndarray, frame: Any, pose: tuple[float, float, float]
+    ) -> np.ndarray:
+        """Record which candidate spots the camera sees free or taken; return the candidates
+        that are not taken, those seen free first.
+
+        A gap seen only from one side may hold members the camera could not see; once the
+        camera looks at the spot, its depth says whether someone stands there.
+        """
+        projector = self.perceiver.projector
+        k = projector.intrinsics
+        x, y, yaw = pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        for sx, sy in spots[:, :2]:
+            dx, dy = sx - x, sy - y
+            point = np.array([dx * c + dy * s, -dx * s + dy * c, SPOT_PROBE_HEIGHT])
+            cam = projector.rot @ (point - projector.origin)
+            if cam[2] < 0.3:
+                continue
+            u, v = k.fx * cam[0] / cam[2] + k.cx, k.fy * cam[1] / cam[2] + k.cy
+            if not (0 <= u < k.width and 0 <= v < k.height):
+                continue
+            depth = float(frame.depth[int(v), int(u)])
+            here = np.array([sx, sy])
+            if depth <= 0.05 or depth > cam[2] + SPOT_PROBE_MARGIN:
+                self.seen_free.append(here)
+            elif abs(depth - cam[2]) <= SPOT_PROBE_MARGIN:
+                self.seen_taken.append((here, self.time_s))
+        self.seen_taken = [(p, t) for p, t in self.seen_taken if self.time_s - t < TAKEN_MEMORY_S]
+
+        def near(points: list[np.ndarray], xy: np.ndarray) -> bool:
+            return any(math.hypot(*(p - xy)) < SPOT_JUMP for p in points)
+
+        taken = [p for p, _ in self.seen_taken]
+        open_spots = [row for row in spots if not near(taken, row[:2])]
+        if not open_spots:
+            return spots
+        free = [row for row in open_spots if near(self.seen_free, row[:2])]
+        return np.array(free or open_spots)
+
     def _vector(
         self,
         group: dict[str, Any] | None,
         pose: tuple[float, float, float],
         speed: tuple[float, float],
+        frame: Any = None,
     ) -> np.ndarray:
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
@@ -435,6 +486,8 @@ class PerceptionObservation(gym.Wrapper):
                 tolerance=CANDIDATE_GAP_TOLERANCE,
             )
             spots = self._clear_of_everyone(spots, center)
+            if frame is not None:
+                spots = self._look_at_spots(spots, frame, pose)
             spot = self._smoothed_spot(spots, center, (x, y))
             formation = recognise(group["xy"], group["yaw"], center)
             widest = math.atan2(spots[0, 1] - center[1], spots[0, 0] - center[0])
