@@ -160,6 +160,7 @@ class PerceptionObservation(gym.Wrapper):
         self.seen_taken: list[tuple[np.ndarray, float]] = []
         self.time_s = 0.0
         self.last_estimate: SceneEstimate | None = None
+        self.last_group: O.GroupEstimate | None = None  # the target group the vector describes
         return self._observe(obs, info), info
 
     def step(self, action: Any):
@@ -504,6 +505,7 @@ class PerceptionObservation(gym.Wrapper):
                 confidence=group["confidence"],
             )
             members = set(group["members"])
+        self.last_group = estimate
         people = []
         for k, t in enumerate(self.tracks):
             lx, ly = local(*t.xy)

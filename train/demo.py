@@ -151,13 +151,19 @@ def compose(base: Any, wrapper: Any, info: dict[str, Any]) -> np.ndarray:
         lo, hi = kp[ok, :2].min(axis=0).astype(int), kp[ok, :2].max(axis=0).astype(int)
         colour = PERCEIVED if i in members else (150, 150, 150)
         cv2.rectangle(ego, tuple(lo - 6), tuple(hi + 6), colour, 2)
-    text = (
-        "no group in view"
+    tracked = wrapper.last_group
+    lines = [
+        "frame: no group in view"
         if g is None
-        else f"{g.formation}  view {g.view_bin:+d} deg  conf {g.formation_confidence:.2f}"
-    )
-    cv2.putText(ego, text, (10, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (255, 255, 255), 3, cv2.LINE_AA)
-    cv2.putText(ego, text, (10, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.8, PERCEIVED, 2, cv2.LINE_AA)
+        else f"frame: {g.formation}  view {g.view_bin:+d} deg  conf {g.formation_confidence:.2f}",
+        "tracked: no group yet"
+        if tracked is None
+        else f"tracked: {tracked.formation}  view {tracked.view_bin:+d} deg",
+    ]
+    for row, text in enumerate(lines):
+        at = (10, 28 + 30 * row)
+        cv2.putText(ego, text, at, cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 3, cv2.LINE_AA)
+        cv2.putText(ego, text, at, cv2.FONT_HERSHEY_SIMPLEX, 0.7, PERCEIVED, 2, cv2.LINE_AA)
     h = PANEL_HEIGHT
     top = cv2.resize(top, (h, h), interpolation=cv2.INTER_AREA)
     ego = cv2.resize(
