@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -46,6 +47,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--gif-episodes", type=int, default=3, help="episodes recorded into the GIF (0: none)"
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes running episodes side by side (same episodes, same figures)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
@@ -132,30 +139,47 @@ def evaluate(
     policy: Path | None = None,
     record: int = 0,
     show_progress: bool = True,
+    workers: int = 1,
 ) -> tuple[dict[str, Any], list[dict[str, Any]], list[dict[str, Any]]]:
-    """Run the episodes; return the report, every episode, and the recorded ones."""
+    """Run the episodes; return the report, every episode, and the recorded ones.
+
+    Episode ``k`` is formation ``k mod 6`` with seed ``seed + k``, whatever ``workers`` is;
+    the first ``record`` episodes are also rendered (in this process) for the GIF.
+    """
     from tqdm import tqdm
 
     from fjoin_env.formations import FORMATIONS
 
-    envs = {f: make_env(controller, f, render=False) for f in FORMATIONS}
-    recorders = {f: make_env(controller, f, render=True) for f in FORMATIONS[:1]} if record else {}
-    agent = make_controller(controller, policy)
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
+    jobs = [(k, FORMATIONS[k % len(FORMATIONS)], seed + k) for k in range(episodes)]
+    done: dict[int, dict[str, Any]] = {}
+    progress = tqdm(
+        total=episodes, desc=f"evaluate {controller}", file=sys.stderr, disable=not show_progress
+    )
+    recorded_jobs, other_jobs = jobs[:record], jobs[record:]
+    runner = _EpisodeRunner(controller, policy)
+    for k, formation, episode_seed in recorded_jobs:
+        done[k] = runner.run(formation, episode_seed, record=True)
+        progress.update()
+    if workers == 1 or len(other_jobs) < 2:
+        for k, formation, episode_seed in other_jobs:
+            done[k] = runner.run(formation, episode_seed)
+            progress.update()
+    else:
+        import multiprocessing
+
+        with multiprocessing.get_context("spawn").Pool(
+            workers, initializer=_init_worker, initargs=(controller, policy)
+        ) as pool:
+            for k, episode in pool.imap_unordered(_run_in_worker, other_jobs):
+                done[k] = episode
+                progress.update()
+    progress.close()
     results: dict[str, list] = defaultdict(list)
-    recorded = []
-    for k in tqdm(
-        range(episodes), desc=f"evaluate {controller}", file=sys.stderr, disable=not show_progress
-    ):
-        formation = FORMATIONS[k % len(FORMATIONS)]
-        env = envs[formation]
-        if k < record:
-            formation = FORMATIONS[0]
-            env = recorders.get(formation) or make_env(controller, formation, render=True)
-        episode = run_episode(env, agent, seed + k, record=k < record)
-        results[formation].append(episode)
-        if k < record:
-            recorded.append(episode)
-    everything = [e for eps in results.values() for e in eps]
+    for k, formation, _ in jobs:
+        results[formation].append(done[k])
+    everything = [done[k] for k, _, _ in jobs]
     report = {
         "controller": controller,
         "episodes": episodes,
@@ -163,7 +187,37 @@ def evaluate(
         "overall": summarise(everything),
         "per_formation": {f: summarise(eps) for f, eps in results.items()},
     }
-    return report, everything, recorded
+    return report, everything, [done[k] for k, _, _ in recorded_jobs]
+
+
+class _EpisodeRunner:
+    """One controller and an env per formation (and per rendering), built when first needed."""
+
+    def __init__(self, controller: str, policy: Path | None) -> None:
+        self.controller = controller
+        self.agent = make_controller(controller, policy)
+        self.envs: dict[tuple[str, bool], Any] = {}
+
+    def run(self, formation: str, seed: int, record: bool = False) -> dict[str, Any]:
+        key = (formation, record)
+        if key not in self.envs:
+            self.envs[key] = make_env(self.controller, formation, render=record)
+        return run_episode(self.envs[key], self.agent, seed, record=record)
+
+
+_WORKER: _EpisodeRunner | None = None
+
+
+def _init_worker(controller: str, policy: Path | None) -> None:
+    global _WORKER
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    _WORKER = _EpisodeRunner(controller, policy)
+
+
+def _run_in_worker(job: tuple[int, str, int]) -> tuple[int, dict[str, Any]]:
+    k, formation, seed = job
+    assert _WORKER is not None
+    return k, _WORKER.run(formation, seed)
 
 
 def plot_trajectories(episodes: list[dict[str, Any]], path: Path, limit: int = 12) -> Path:
@@ -231,8 +285,10 @@ def run(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise SystemExit("--episodes must be at least 1")
     record = max(0, args.gif_episodes)
+    if args.workers < 1:
+        raise SystemExit("--workers must be at least 1")
     report, episodes, recorded = evaluate(
-        args.controller, args.episodes, args.seed, args.policy, record
+        args.controller, args.episodes, args.seed, args.policy, record, workers=args.workers
     )
     files = {"trajectories": str(plot_trajectories(episodes, args.out / "trajectories.png"))}
     if recorded:
