@@ -313,7 +313,10 @@ class PerceptionObservation(gym.Wrapper):
             mine = ~(on_person & (gap < BODY_OF_TRACK))
             ox, oy = ox[mine], oy[mine]
         cells = np.floor(np.stack([ox, oy], 1) / OBSTACLE_CELL).astype(int)
-        for (i, j), px, py in zip(cells.tolist(), ox.tolist(), oy.tolist()):
+        # One point per cell, the last one seen there (as a dict update in order would keep).
+        _, last = np.unique(cells[::-1], axis=0, return_index=True)
+        last = len(cells) - 1 - last
+        for (i, j), px, py in zip(cells[last].tolist(), ox[last].tolist(), oy[last].tolist()):
             self.obstacles[(i, j)] = (px, py, self.time_s)
         old = [k for k, v in self.obstacles.items() if self.time_s - v[2] > self.obstacle_memory_s]
         for k in old:
