@@ -42,7 +42,7 @@ PERSON_CLEARANCE = 0.52  # [m] robot centre to a person's centre (0.25 + 0.22 + 
 OBSTACLE_CLEARANCE = 0.3  # [m] robot centre to the nearest point of an obstacle
 KEEP_SIDE_BEYOND = math.radians(120.0)  # [rad] keeps its way round while the spot is this far
 STUCK_STEPS = 25  # steps barely moving before it tries the other way round
-DETOUR_STEPS = 120
+DETOUR_STEPS = 400  # [steps] at most, going round the other way
 ON_SPOT = 0.05  # [m]
 LEAVE_SPOT = 0.15  # [m] an arrived robot drives again once the spot is this far
 ALIGNED = math.radians(3.0)  # [rad]
@@ -115,6 +115,8 @@ class ScriptedJoinController:
         if memory.detour_steps > 0:
             memory.detour_steps -= 1
         target, final, radial = self.plan(obs, other_way=memory.detour_steps > 0, memory=memory)
+        if radial:
+            memory.detour_steps = 0  # round the group: the detour has done its job
         spot_heading = math.atan2(float(obs[3]), float(obs[2]))
         # Hysteresis: an estimated spot wobbles by centimetres; once on it, stay unless it
         # moves away for real.
@@ -126,10 +128,12 @@ class ScriptedJoinController:
             if abs(spot_heading) < ALIGNED:
                 return np.zeros(2, dtype=np.float32)
             return np.array([0.0, self._turn(spot_heading)], dtype=np.float32)
-        # Barely moving away from the spot for a while: a dead end, go round the other way.
+        # Barely moving away from the spot for a while: a dead end, go round the other way
+        # (all the way, until the run-in), or back the first way if the detour is stuck too.
         memory.steps_stuck = memory.steps_stuck + 1 if abs(v) < 0.05 else 0
         if memory.steps_stuck > STUCK_STEPS and not radial:
-            memory.detour_steps, memory.steps_stuck = DETOUR_STEPS, 0
+            memory.detour_steps = 0 if memory.detour_steps > 0 else DETOUR_STEPS
+            memory.steps_stuck = 0
         direction = self._avoid(obs, target, final or radial)
         return self._steer(direction, math.hypot(*target), final, obs)
 

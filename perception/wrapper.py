@@ -68,6 +68,8 @@ MERGE_DISTANCE = 0.35  # [m] tracks closer than this are merged
 CANDIDATE_GAP_TOLERANCE = math.radians(10.0)  # [rad] gaps this close to the widest are spots
 SPOT_PROBE_HEIGHT = 0.9  # [m] a spot is looked at at a standing person's waist
 SPOT_PROBE_MARGIN = 0.3  # [m] depth within this of the spot's: someone stands there
+SPOT_FREE_CELL = 0.1  # [m] places seen free are remembered this far apart
+OCCLUDED_MARGIN = 0.5  # [m] depth this much nearer than a person: something hides them
 TAKEN_MEMORY_S = 10.0  # [s] a spot seen taken stays ruled out this long
 CENTER_BLEND = 0.2  # weight of a new o-space centre estimate in the smoothed one
 SPOT_BLEND = 0.25  # weight of a new joining-spot estimate, far from the spot
@@ -103,6 +105,7 @@ class Track:
     last_seen: float  # [s]
     seen: int = 1
     missed: float = 0.0  # [s] in the camera's view but not detected, since last seen
+    member: bool = False  # has been a member of the target group
 
 
 class PerceptionObservation(gym.Wrapper):
@@ -176,7 +179,7 @@ class PerceptionObservation(gym.Wrapper):
         estimate = self.perceiver.perceive(frame, self.rng)
         self.last_estimate = estimate
         self._pose_xy = np.array(pose[:2])
-        self._update_tracks(estimate, pose, self._placed_right(estimate, frame))
+        self._update_tracks(estimate, pose, self._placed_right(estimate, frame), frame)
         self._update_obstacles(frame, estimate, pose)
         group = self._target_group()
         return self._vector(group, pose, (float(odo[4]), float(odo[5])), frame)
@@ -211,7 +214,11 @@ class PerceptionObservation(gym.Wrapper):
         return verdicts
 
     def _update_tracks(
-        self, estimate: SceneEstimate, pose: tuple[float, float, float], placed: list[bool]
+        self,
+        estimate: SceneEstimate,
+        pose: tuple[float, float, float],
+        placed: list[bool],
+        frame: Any,
     ) -> None:
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
@@ -247,7 +254,7 @@ class PerceptionObservation(gym.Wrapper):
             t.missed = 0.0
             used.add(best)
         for k, t in enumerate(self.tracks):
-            if k not in used and self._in_view(t.xy, pose):
+            if k not in used and self._in_view(t.xy, pose, frame):
                 t.missed += self.dt
         keep: list[int] = []
         for k, t in enumerate(self.tracks):
@@ -255,7 +262,7 @@ class PerceptionObservation(gym.Wrapper):
                 continue  # a ghost detection
             # Only looking where someone was and not finding them says they left: someone
             # behind the robot is kept (it may be about to drive into them).
-            limit = self.member_forget_s if k in self.target_members else self.forget_s
+            limit = self.member_forget_s if t.member else self.forget_s
             if t.missed > limit or self.time_s - t.last_seen > OUT_OF_VIEW_FORGET_S:
                 continue
             # Two tracks closer than two people can stand are one person seen twice.
@@ -269,14 +276,27 @@ class PerceptionObservation(gym.Wrapper):
         self.target_members = {keep.index(k) for k in self.target_members if k in keep}
         self.tracks = [self.tracks[k] for k in keep]
 
-    def _in_view(self, xy: np.ndarray, pose: tuple[float, float, float]) -> bool:
+    def _in_view(self, xy: np.ndarray, pose: tuple[float, float, float], frame: Any) -> bool:
+        """Whether the camera should see someone standing at ``xy``: in its field of view,
+        in range, and not behind something nearer (a member hidden behind another is not
+        gone)."""
         x, y, yaw = pose
         dx, dy = float(xy[0]) - x, float(xy[1]) - y
         bearing = abs(math.remainder(math.atan2(dy, dx) - yaw, 2.0 * math.pi))
-        return (
-            bearing < self.half_fov - VIEW_MARGIN
-            and VIEW_RANGE[0] < math.hypot(dx, dy) < VIEW_RANGE[1]
-        )
+        if bearing >= self.half_fov - VIEW_MARGIN:
+            return False
+        if not VIEW_RANGE[0] < math.hypot(dx, dy) < VIEW_RANGE[1]:
+            return False
+        c, s = math.cos(yaw), math.sin(yaw)
+        projector = self.perceiver.projector
+        k = projector.intrinsics
+        point = np.array([dx * c + dy * s, -dx * s + dy * c, SPOT_PROBE_HEIGHT])
+        cam = projector.rot @ (point - projector.origin)
+        u, v = k.fx * cam[0] / cam[2] + k.cx, k.fy * cam[1] / cam[2] + k.cy
+        if not (0 <= u < k.width and 0 <= v < k.height):
+            return False
+        depth = float(frame.depth[int(v), int(u)])
+        return not (0.05 < depth < cam[2] - OCCLUDED_MARGIN)
 
     def _update_obstacles(
         self, frame: Any, estimate: SceneEstimate, pose: tuple[float, float, float]
@@ -357,6 +377,8 @@ class PerceptionObservation(gym.Wrapper):
             center = (1 - weight) * self.target_center + weight * center
         self.target_center = center
         self.target_members = set(members)
+        for m in members:
+            self.tracks[m].member = True
         last = max(self.tracks[m].last_seen for m in members)
         fresh = math.exp(-max(0.0, self.time_s - last) / 10.0)
         return {
@@ -408,11 +430,18 @@ class PerceptionObservation(gym.Wrapper):
         weight = SPOT_BLEND * self._closeness()
         if float(d.min()) > SPOT_JUMP:
             # The estimate moved far: a wrong first view, or a gap that only now shows. Move
-            # there once the new place has been seen in SPOT_CONFIRM frames in a row.
+            # there once the new place has been seen in SPOT_CONFIRM frames in a row, and not
+            # from a spot the camera saw free to one it never looked at (a gap seen from the
+            # far side of a circle is often a member hidden behind the others).
             same = self.candidate is not None and np.hypot(*(new - self.candidate)) < SPOT_JUMP
             self.candidate_frames = self.candidate_frames + 1 if same else 1
             self.candidate = new.copy()
-            if self.candidate_frames < SPOT_CONFIRM:
+            stay = (
+                self._seen_free(self.spot)
+                and not self._seen_taken(self.spot)
+                and not self._seen_free(new)
+            )
+            if self.candidate_frames < SPOT_CONFIRM or stay:
                 new, weight = self.spot, 0.0
             else:
                 weight, self.candidate, self.candidate_frames = 1.0, None, 0
@@ -447,20 +476,23 @@ class PerceptionObservation(gym.Wrapper):
             depth = float(frame.depth[int(v), int(u)])
             here = np.array([sx, sy])
             if depth <= 0.05 or depth > cam[2] + SPOT_PROBE_MARGIN:
-                self.seen_free.append(here)
+                if not any(math.hypot(*(p - here)) < SPOT_FREE_CELL for p in self.seen_free):
+                    self.seen_free.append(here)
             elif abs(depth - cam[2]) <= SPOT_PROBE_MARGIN:
                 self.seen_taken.append((here, self.time_s))
         self.seen_taken = [(p, t) for p, t in self.seen_taken if self.time_s - t < TAKEN_MEMORY_S]
 
-        def near(points: list[np.ndarray], xy: np.ndarray) -> bool:
-            return any(math.hypot(*(p - xy)) < SPOT_JUMP for p in points)
-
-        taken = [p for p, _ in self.seen_taken]
-        open_spots = [row for row in spots if not near(taken, row[:2])]
+        open_spots = [row for row in spots if not self._seen_taken(row[:2])]
         if not open_spots:
             return spots
-        free = [row for row in open_spots if near(self.seen_free, row[:2])]
+        free = [row for row in open_spots if self._seen_free(row[:2])]
         return np.array(free or open_spots)
+
+    def _seen_free(self, xy: np.ndarray) -> bool:
+        return any(math.hypot(*(p - xy)) < SPOT_JUMP for p in self.seen_free)
+
+    def _seen_taken(self, xy: np.ndarray) -> bool:
+        return any(math.hypot(*(p - xy)) < SPOT_JUMP for p, _ in self.seen_taken)
 
     def _vector(
         self,
