@@ -27,7 +27,10 @@ import numpy as np
 
 from fjoin_env.formations import recognise
 
-SIDE_BY_SIDE_DEPTH = 0.55  # [m] shared space in front of a side-by-side pair (they keep 0.45-0.65)
+# [m] shared space in front of a side-by-side pair. Pairs keep 0.45-0.65 m, and nothing seen
+# tells which: erring deep puts the joining spot a little too far out (polite), erring
+# shallow puts it inside the o-space (an intrusion), so the estimate sits in the deep half.
+SIDE_BY_SIDE_DEPTH = 0.6
 MAX_RING = 2.5  # [m] a fitted ring wider than this is not a conversation circle
 FACING_LIMIT = math.radians(60.0)  # [rad] members must face the fitted centre within this
 MAX_SHIFT = 0.8  # [m] a pair's centre this far from the votes' is not trusted

@@ -42,8 +42,8 @@ def test_one_member_seen_from_behind_does_not_spoil_the_ring():
         ([[0.0, 0.6], [0.0, -0.6]], [-math.pi / 2, math.pi / 2], [0.0, 0.0]),
         # L-shaped: the right angle's corner, on the side they face
         ([[-1.0, 0.0], [0.0, -1.0]], [0.0, math.pi / 2], [0.0, 0.0]),
-        # side by side, facing +x: the shared space 0.55 m in front
-        ([[0.0, 0.45], [0.0, -0.45]], [-0.2, 0.2], [0.55, 0.0]),
+        # side by side, facing +x: the shared space 0.6 m in front
+        ([[0.0, 0.45], [0.0, -0.45]], [-0.2, 0.2], [0.6, 0.0]),
     ],
 )
 def test_pair_centre_follows_the_pair_shape(xy, yaw, expected):
