@@ -287,16 +287,30 @@ class PerceptionObservation(gym.Wrapper):
             return False
         if not VIEW_RANGE[0] < math.hypot(dx, dy) < VIEW_RANGE[1]:
             return False
+        seen = self._depth_at(xy, pose, frame)
+        if seen is None:
+            return False
+        depth, distance = seen
+        return not (0.05 < depth < distance - OCCLUDED_MARGIN)
+
+    def _depth_at(
+        self, xy: np.ndarray, pose: tuple[float, float, float], frame: Any
+    ) -> tuple[float, float] | None:
+        """The frame's depth at the pixel showing ``xy`` (odometry frame) at waist height, and
+        that point's own camera depth [m]; None if the camera does not look there."""
+        x, y, yaw = pose
+        dx, dy = float(xy[0]) - x, float(xy[1]) - y
         c, s = math.cos(yaw), math.sin(yaw)
         projector = self.perceiver.projector
         k = projector.intrinsics
         point = np.array([dx * c + dy * s, -dx * s + dy * c, SPOT_PROBE_HEIGHT])
         cam = projector.rot @ (point - projector.origin)
+        if cam[2] < 0.3:
+            return None
         u, v = k.fx * cam[0] / cam[2] + k.cx, k.fy * cam[1] / cam[2] + k.cy
         if not (0 <= u < k.width and 0 <= v < k.height):
-            return False
-        depth = float(frame.depth[int(v), int(u)])
-        return not (0.05 < depth < cam[2] - OCCLUDED_MARGIN)
+            return None
+        return float(frame.depth[int(v), int(u)]), float(cam[2])
 
     def _update_obstacles(
         self, frame: Any, estimate: SceneEstimate, pose: tuple[float, float, float]
@@ -460,25 +474,15 @@ class PerceptionObservation(gym.Wrapper):
         A gap seen only from one side may hold members the camera could not see; once the
         camera looks at the spot, its depth says whether someone stands there.
         """
-        projector = self.perceiver.projector
-        k = projector.intrinsics
-        x, y, yaw = pose
-        c, s = math.cos(yaw), math.sin(yaw)
-        for sx, sy in spots[:, :2]:
-            dx, dy = sx - x, sy - y
-            point = np.array([dx * c + dy * s, -dx * s + dy * c, SPOT_PROBE_HEIGHT])
-            cam = projector.rot @ (point - projector.origin)
-            if cam[2] < 0.3:
+        for here in spots[:, :2].copy():
+            seen = self._depth_at(here, pose, frame)
+            if seen is None:
                 continue
-            u, v = k.fx * cam[0] / cam[2] + k.cx, k.fy * cam[1] / cam[2] + k.cy
-            if not (0 <= u < k.width and 0 <= v < k.height):
-                continue
-            depth = float(frame.depth[int(v), int(u)])
-            here = np.array([sx, sy])
-            if depth <= 0.05 or depth > cam[2] + SPOT_PROBE_MARGIN:
+            depth, distance = seen
+            if depth <= 0.05 or depth > distance + SPOT_PROBE_MARGIN:
                 if not any(math.hypot(*(p - here)) < SPOT_FREE_CELL for p in self.seen_free):
                     self.seen_free.append(here)
-            elif abs(depth - cam[2]) <= SPOT_PROBE_MARGIN:
+            elif abs(depth - distance) <= SPOT_PROBE_MARGIN:
                 self.seen_taken.append((here, self.time_s))
         self.seen_taken = [(p, t) for p, t in self.seen_taken if self.time_s - t < TAKEN_MEMORY_S]
 

@@ -11,8 +11,8 @@ from fjoin_env import observation as O
 from fjoin_env.env import JoinEnv
 
 
-def episode(kind: str, seed: int, **scene) -> dict:
-    env = JoinEnv(config={"scene": {"formations": [kind], **scene}})
+def episode(kind: str, seed: int, env=None, **scene) -> dict:
+    env = env or JoinEnv(config={"scene": {"formations": [kind], **scene}})
     controller = ScriptedJoinController()
     obs, info = env.reset(seed=seed)
     state = None
@@ -96,17 +96,8 @@ def test_joins_on_perception(kind):
     from perception.wrapper import PerceptionObservation
 
     seed = fjoin_env.FORMATIONS.index(kind)  # the evaluation's first episode of each kind
-    env = PerceptionObservation(
-        JoinEnv(observation="ego", config={"scene": {"formations": [kind]}})
-    )
-    controller = ScriptedJoinController()
-    obs, info = env.reset(seed=seed)
-    state = None
-    for _ in range(600):
-        action, state = controller.predict(obs, state)
-        obs, _, terminated, _, info = env.step(action)
-        if terminated:
-            break
+    config = {"scene": {"formations": [kind]}}
+    info = episode(kind, seed, env=PerceptionObservation(JoinEnv(observation="ego", config=config)))
     assert info["success"] and not info["collision"]
     assert info["ospace_intrusion_steps"] == 0
     assert info["stopping_distance_error"] < 0.25
