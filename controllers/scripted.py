@@ -63,6 +63,7 @@ class Memory:
     arrived: bool = False  # on the spot: only turning to face the centre now
     side: float = 0.0  # which way round the group it goes: +1 counter-clockwise, -1 clockwise
     detour_steps: int = 0  # > 0: going round the other way to get out of a dead end
+    detour_side: float = 0.0  # the way round while on a detour (+1 counter-clockwise)
 
 
 class ScriptedJoinController:
@@ -114,7 +115,8 @@ class ScriptedJoinController:
         memory.search_turned, memory.explore_steps = 0.0, 0
         if memory.detour_steps > 0:
             memory.detour_steps -= 1
-        target, final, radial = self.plan(obs, other_way=memory.detour_steps > 0, memory=memory)
+        forced = memory.detour_side if memory.detour_steps > 0 else 0.0
+        target, final, radial = self.plan(obs, forced_side=forced, memory=memory)
         if radial:
             memory.detour_steps = 0  # round the group: the detour has done its job
         spot_heading = math.atan2(float(obs[3]), float(obs[2]))
@@ -133,6 +135,7 @@ class ScriptedJoinController:
         memory.steps_stuck = memory.steps_stuck + 1 if abs(v) < 0.05 else 0
         if memory.steps_stuck > STUCK_STEPS and not radial:
             memory.detour_steps = 0 if memory.detour_steps > 0 else DETOUR_STEPS
+            memory.detour_side = -memory.side
             memory.steps_stuck = 0
         direction = self._avoid(obs, target, final or radial)
         return self._steer(direction, math.hypot(*target), final, obs)
@@ -172,10 +175,11 @@ class ScriptedJoinController:
         return self._steer(direction, math.hypot(*target), False, obs)
 
     def plan(
-        self, obs: np.ndarray, other_way: bool = False, memory: Memory | None = None
+        self, obs: np.ndarray, forced_side: float = 0.0, memory: Memory | None = None
     ) -> tuple[tuple[float, float], bool, bool]:
         """Next point to head for (robot frame), whether it is the spot itself, and whether
-        the robot is on its radial run-in. ``other_way`` goes round the longer way."""
+        the robot is on its radial run-in. ``forced_side`` (+1 counter-clockwise, -1
+        clockwise, 0 the shorter way) says which way round the group to go."""
         sx, sy = float(obs[0]), float(obs[1])
         cx, cy = float(obs[4]), float(obs[5])
         spot_r = math.hypot(sx - cx, sy - cy)
@@ -196,8 +200,10 @@ class ScriptedJoinController:
             if memory.side and side != memory.side and abs(off) > KEEP_SIDE_BEYOND:
                 side, off = memory.side, off - math.copysign(2.0 * math.pi, off)
             memory.side = side
-        if other_way:
-            side, off = -side, off - math.copysign(2.0 * math.pi, off)
+        if forced_side and side != forced_side:
+            # The way round is fixed (a detour): a fixed direction, not "the other way" of a
+            # shorter way that flips as the robot passes the far side.
+            side, off = forced_side, off - math.copysign(2.0 * math.pi, off)
         if robot_r > safe_r + 0.05:
             reach = math.acos(min(1.0, safe_r / robot_r))
             if abs(off) <= reach:
