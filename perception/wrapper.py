@@ -9,12 +9,18 @@ The camera sees 69 degrees; a robot walking round a group looks away from it. So
 keeps a *map* in the odometry frame (the env's ``odometry``: the robot's start pose):
 
 * **People tracks.** Each frame's person estimates are matched to tracks (nearest, within
-  ``match_gate``) and blended in (``blend``); unmatched estimates start tracks. A track
-  seen no more for ``forget_s`` is dropped (``member_forget_s`` for members of the target
-  group, who stand still).
+  ``match_gate``) and blended in (``blend``); unmatched estimates start tracks. A track the
+  camera looks at but no longer finds for ``forget_s`` is dropped (``member_forget_s`` for
+  members of the target group, who stand still); out of view it is kept (the robot may be
+  turning or backing toward that person) for ``OUT_OF_VIEW_FORGET_S``.
 * **Groups** come from the world-frame group detector run on all tracks, so members seen
   from earlier viewpoints still count; the target group is the one nearest the previous
   target's centre (the nearest well-seen group at first).
+* **Spots looked at**: a candidate joining spot the camera sees taken (its depth is someone
+  standing there: a member perception had missed) is ruled out for ``TAKEN_MEMORY_S``; one
+  it has seen free (it saw past it) is preferred over one it has never looked at.
+* **Ghosts**: a person whose estimated distance disagrees with the depth of their own mask
+  pixels (keypoints on an occluder in front of them) is not tracked in that frame.
 * **Obstacles**: depth pixels above the floor that are not on a detected person, as ground
   points, kept for ``obstacle_memory_s``.
 
@@ -51,8 +57,20 @@ OBSTACLE_MIN_HEIGHT = 0.12  # [m] above the floor
 OBSTACLE_MAX_HEIGHT = 2.2  # [m]
 OBSTACLE_CELL = 0.2  # [m] obstacle points are kept one per cell of this size
 BODY_OF_TRACK = 0.7  # [m] a person's pixels this close to a track are that track's body (arms too)
+MASK_STRIDE = 4  # [px] person-mask sub-sampling for the depth check
+MASK_MIN_PIXELS = 6  # sub-sampled mask pixels a depth check needs
+MASK_DEPTH_TOLERANCE = 0.5  # [m] estimated distance against the person's own pixels' depth
+OUT_OF_VIEW_FORGET_S = 30.0  # [s] a person out of view is forgotten after this long
+VIEW_MARGIN = math.radians(5.0)  # [rad] inside the field of view's edge, a person is in view
+VIEW_RANGE = (0.6, 7.0)  # [m] distances at which a person in the field of view is detected
 CONFIRM_SEEN = 3  # a track counts once seen in this many frames (ghost detections do not)
 MERGE_DISTANCE = 0.35  # [m] tracks closer than this are merged
+CANDIDATE_GAP_TOLERANCE = math.radians(10.0)  # [rad] gaps this close to the widest are spots
+SPOT_PROBE_HEIGHT = 0.9  # [m] a spot is looked at at a standing person's waist
+SPOT_PROBE_MARGIN = 0.3  # [m] depth within this of the spot's: someone stands there
+SPOT_FREE_CELL = 0.1  # [m] places seen free are remembered this far apart
+OCCLUDED_MARGIN = 0.5  # [m] depth this much nearer than a person: something hides them
+TAKEN_MEMORY_S = 10.0  # [s] a spot seen taken stays ruled out this long
 CENTER_BLEND = 0.2  # weight of a new o-space centre estimate in the smoothed one
 SPOT_BLEND = 0.25  # weight of a new joining-spot estimate, far from the spot
 SPOT_LOCK_DISTANCE = 2.0  # [m] closer than this, new estimates move the spot ever less
@@ -86,6 +104,8 @@ class Track:
     confidence: float
     last_seen: float  # [s]
     seen: int = 1
+    missed: float = 0.0  # [s] in the camera's view but not detected, since last seen
+    member: bool = False  # has been a member of the target group
 
 
 class PerceptionObservation(gym.Wrapper):
@@ -112,6 +132,7 @@ class PerceptionObservation(gym.Wrapper):
             CameraMount.from_camera_config(base.config["camera"]),
             robot_radius=float(base.config["robot"]["radius"]),
         )
+        self.half_fov = math.atan2(camera.intrinsics.width / 2.0, camera.intrinsics.fx)
         self.max_range = float(base.config["observation"]["max_range"])
         self.dt = float(base.config["physics"]["dt"])
         self.match_gate = match_gate
@@ -136,8 +157,13 @@ class PerceptionObservation(gym.Wrapper):
         self.spot: np.ndarray | None = None
         self.candidate: np.ndarray | None = None  # a far new spot estimate being confirmed
         self.candidate_frames = 0
+        # Places the camera looked at: spots seen free (it saw past them) or taken (someone
+        # stands there), in the odometry frame.
+        self.seen_free: list[np.ndarray] = []
+        self.seen_taken: list[tuple[np.ndarray, float]] = []
         self.time_s = 0.0
         self.last_estimate: SceneEstimate | None = None
+        self.last_group: O.GroupEstimate | None = None  # the target group the vector describes
         return self._observe(obs, info), info
 
     def step(self, action: Any):
@@ -153,16 +179,53 @@ class PerceptionObservation(gym.Wrapper):
         estimate = self.perceiver.perceive(frame, self.rng)
         self.last_estimate = estimate
         self._pose_xy = np.array(pose[:2])
-        self._update_tracks(estimate, pose)
+        self._update_tracks(estimate, pose, self._placed_right(estimate, frame), frame)
         self._update_obstacles(frame, estimate, pose)
         group = self._target_group()
-        return self._vector(group, pose, (float(odo[4]), float(odo[5])))
+        return self._vector(group, pose, (float(odo[4]), float(odo[5])), frame)
 
-    def _update_tracks(self, estimate: SceneEstimate, pose: tuple[float, float, float]) -> None:
+    def _placed_right(self, estimate: SceneEstimate, frame: Any) -> list[bool]:
+        """Whether each person's estimated distance agrees with their own pixels' depth.
+
+        A person half hidden behind another can have keypoints on the occluder's pixels, and
+        then a position between the two (in a circle: a ghost in the o-space). Their person
+        mask's median depth says how far they really are.
+        """
+        instances = np.asarray(frame.instances)
+        labels = instances[::MASK_STRIDE, ::MASK_STRIDE]
+        depth = np.asarray(frame.depth)[::MASK_STRIDE, ::MASK_STRIDE]
+        origin = self.perceiver.projector.origin
+        forward = self.perceiver.projector.rot[2]  # the optical axis in the robot frame
+        verdicts = []
+        for person in estimate.people:
+            label = _instances_of_poses(instances, [person.pose])
+            if label.size == 0:
+                verdicts.append(True)  # nothing to check against
+                continue
+            d = depth[labels == label[0]]
+            d = d[d > 0.05]
+            if d.size < MASK_MIN_PIXELS:
+                verdicts.append(True)
+                continue
+            # Depth is along the optical axis: compare the estimate's own (at camera height).
+            along = (person.position[0] - origin[0]) * forward[0]
+            along += (person.position[1] - origin[1]) * forward[1]
+            verdicts.append(abs(along - float(np.median(d))) < MASK_DEPTH_TOLERANCE)
+        return verdicts
+
+    def _update_tracks(
+        self,
+        estimate: SceneEstimate,
+        pose: tuple[float, float, float],
+        placed: list[bool],
+        frame: Any,
+    ) -> None:
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
         used: set[int] = set()
-        for person in estimate.people:
+        for person, right in zip(estimate.people, placed):
+            if not right:
+                continue
             px, py = person.position
             xy = np.array([x + c * px - s * py, y + s * px + c * py])
             world_yaw = person.yaw + yaw
@@ -188,13 +251,19 @@ class PerceptionObservation(gym.Wrapper):
             t.confidence = max(t.confidence * 0.9, person.confidence)
             t.last_seen = self.time_s
             t.seen += 1
+            t.missed = 0.0
             used.add(best)
+        for k, t in enumerate(self.tracks):
+            if k not in used and self._in_view(t.xy, pose, frame):
+                t.missed += self.dt
         keep: list[int] = []
         for k, t in enumerate(self.tracks):
-            limit = self.member_forget_s if k in self.target_members else self.forget_s
-            if t.seen < CONFIRM_SEEN:
-                limit = min(limit, self.dt * CONFIRM_SEEN * 2)
-            if self.time_s - t.last_seen > limit:
+            if t.seen < CONFIRM_SEEN and self.time_s - t.last_seen > self.dt * CONFIRM_SEEN * 2:
+                continue  # a ghost detection
+            # Only looking where someone was and not finding them says they left: someone
+            # behind the robot is kept (it may be about to drive into them).
+            limit = self.member_forget_s if t.member else self.forget_s
+            if t.missed > limit or self.time_s - t.last_seen > OUT_OF_VIEW_FORGET_S:
                 continue
             # Two tracks closer than two people can stand are one person seen twice.
             twin = next(
@@ -206,6 +275,42 @@ class PerceptionObservation(gym.Wrapper):
                 keep[keep.index(twin)] = k
         self.target_members = {keep.index(k) for k in self.target_members if k in keep}
         self.tracks = [self.tracks[k] for k in keep]
+
+    def _in_view(self, xy: np.ndarray, pose: tuple[float, float, float], frame: Any) -> bool:
+        """Whether the camera should see someone standing at ``xy``: in its field of view,
+        in range, and not behind something nearer (a member hidden behind another is not
+        gone)."""
+        x, y, yaw = pose
+        dx, dy = float(xy[0]) - x, float(xy[1]) - y
+        bearing = abs(math.remainder(math.atan2(dy, dx) - yaw, 2.0 * math.pi))
+        if bearing >= self.half_fov - VIEW_MARGIN:
+            return False
+        if not VIEW_RANGE[0] < math.hypot(dx, dy) < VIEW_RANGE[1]:
+            return False
+        seen = self._depth_at(xy, pose, frame)
+        if seen is None:
+            return False
+        depth, distance = seen
+        return not (0.05 < depth < distance - OCCLUDED_MARGIN)
+
+    def _depth_at(
+        self, xy: np.ndarray, pose: tuple[float, float, float], frame: Any
+    ) -> tuple[float, float] | None:
+        """The frame's depth at the pixel showing ``xy`` (odometry frame) at waist height, and
+        that point's own camera depth [m]; None if the camera does not look there."""
+        x, y, yaw = pose
+        dx, dy = float(xy[0]) - x, float(xy[1]) - y
+        c, s = math.cos(yaw), math.sin(yaw)
+        projector = self.perceiver.projector
+        k = projector.intrinsics
+        point = np.array([dx * c + dy * s, -dx * s + dy * c, SPOT_PROBE_HEIGHT])
+        cam = projector.rot @ (point - projector.origin)
+        if cam[2] < 0.3:
+            return None
+        u, v = k.fx * cam[0] / cam[2] + k.cx, k.fy * cam[1] / cam[2] + k.cy
+        if not (0 <= u < k.width and 0 <= v < k.height):
+            return None
+        return float(frame.depth[int(v), int(u)]), float(cam[2])
 
     def _update_obstacles(
         self, frame: Any, estimate: SceneEstimate, pose: tuple[float, float, float]
@@ -242,7 +347,10 @@ class PerceptionObservation(gym.Wrapper):
             mine = ~(on_person & (gap < BODY_OF_TRACK))
             ox, oy = ox[mine], oy[mine]
         cells = np.floor(np.stack([ox, oy], 1) / OBSTACLE_CELL).astype(int)
-        for (i, j), px, py in zip(cells.tolist(), ox.tolist(), oy.tolist()):
+        # One point per cell, the last one seen there (as a dict update in order would keep).
+        _, last = np.unique(cells[::-1], axis=0, return_index=True)
+        last = len(cells) - 1 - last
+        for (i, j), px, py in zip(cells[last].tolist(), ox[last].tolist(), oy[last].tolist()):
             self.obstacles[(i, j)] = (px, py, self.time_s)
         old = [k for k, v in self.obstacles.items() if self.time_s - v[2] > self.obstacle_memory_s]
         for k in old:
@@ -283,6 +391,8 @@ class PerceptionObservation(gym.Wrapper):
             center = (1 - weight) * self.target_center + weight * center
         self.target_center = center
         self.target_members = set(members)
+        for m in members:
+            self.tracks[m].member = True
         last = max(self.tracks[m].last_seen for m in members)
         fresh = math.exp(-max(0.0, self.time_s - last) / 10.0)
         return {
@@ -334,11 +444,18 @@ class PerceptionObservation(gym.Wrapper):
         weight = SPOT_BLEND * self._closeness()
         if float(d.min()) > SPOT_JUMP:
             # The estimate moved far: a wrong first view, or a gap that only now shows. Move
-            # there once the new place has been seen in SPOT_CONFIRM frames in a row.
+            # there once the new place has been seen in SPOT_CONFIRM frames in a row, and not
+            # from a spot the camera saw free to one it never looked at (a gap seen from the
+            # far side of a circle is often a member hidden behind the others).
             same = self.candidate is not None and np.hypot(*(new - self.candidate)) < SPOT_JUMP
             self.candidate_frames = self.candidate_frames + 1 if same else 1
             self.candidate = new.copy()
-            if self.candidate_frames < SPOT_CONFIRM:
+            stay = (
+                self._seen_free(self.spot)
+                and not self._seen_taken(self.spot)
+                and not self._seen_free(new)
+            )
+            if self.candidate_frames < SPOT_CONFIRM or stay:
                 new, weight = self.spot, 0.0
             else:
                 weight, self.candidate, self.candidate_frames = 1.0, None, 0
@@ -348,11 +465,45 @@ class PerceptionObservation(gym.Wrapper):
         heading = math.atan2(center[1] - self.spot[1], center[0] - self.spot[0])
         return np.array([self.spot[0], self.spot[1], heading])
 
+    def _look_at_spots(
+        self, spots: np.ndarray, frame: Any, pose: tuple[float, float, float]
+    ) -> np.ndarray:
+        """Record which candidate spots the camera sees free or taken; return the candidates
+        that are not taken, those seen free first.
+
+        A gap seen only from one side may hold members the camera could not see; once the
+        camera looks at the spot, its depth says whether someone stands there.
+        """
+        for here in spots[:, :2].copy():
+            seen = self._depth_at(here, pose, frame)
+            if seen is None:
+                continue
+            depth, distance = seen
+            if depth <= 0.05 or depth > distance + SPOT_PROBE_MARGIN:
+                if not any(math.hypot(*(p - here)) < SPOT_FREE_CELL for p in self.seen_free):
+                    self.seen_free.append(here)
+            elif abs(depth - distance) <= SPOT_PROBE_MARGIN:
+                self.seen_taken.append((here, self.time_s))
+        self.seen_taken = [(p, t) for p, t in self.seen_taken if self.time_s - t < TAKEN_MEMORY_S]
+
+        open_spots = [row for row in spots if not self._seen_taken(row[:2])]
+        if not open_spots:
+            return spots
+        free = [row for row in open_spots if self._seen_free(row[:2])]
+        return np.array(free or open_spots)
+
+    def _seen_free(self, xy: np.ndarray) -> bool:
+        return any(math.hypot(*(p - xy)) < SPOT_JUMP for p in self.seen_free)
+
+    def _seen_taken(self, xy: np.ndarray) -> bool:
+        return any(math.hypot(*(p - xy)) < SPOT_JUMP for p, _ in self.seen_taken)
+
     def _vector(
         self,
         group: dict[str, Any] | None,
         pose: tuple[float, float, float],
         speed: tuple[float, float],
+        frame: Any = None,
     ) -> np.ndarray:
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
@@ -365,12 +516,18 @@ class PerceptionObservation(gym.Wrapper):
         members: set[int] = set()
         if group is not None:
             center = group["center"]
+            # Only gaps about as wide as the widest are candidates: estimated positions make a
+            # circle's other gaps look nearly as wide, and the spot sticks to the candidate
+            # chosen before.
             spots = joining_spots(
                 group["xy"],
                 center,
                 robot_radius=float(self.env.unwrapped.config["robot"]["radius"]),
+                tolerance=CANDIDATE_GAP_TOLERANCE,
             )
             spots = self._clear_of_everyone(spots, center)
+            if frame is not None:
+                spots = self._look_at_spots(spots, frame, pose)
             spot = self._smoothed_spot(spots, center, (x, y))
             formation = recognise(group["xy"], group["yaw"], center)
             widest = math.atan2(spots[0, 1] - center[1], spots[0, 0] - center[0])
@@ -387,6 +544,7 @@ class PerceptionObservation(gym.Wrapper):
                 confidence=group["confidence"],
             )
             members = set(group["members"])
+        self.last_group = estimate
         people = []
         for k, t in enumerate(self.tracks):
             lx, ly = local(*t.xy)

@@ -3,8 +3,9 @@ saved as a GIF (top-down view beside the robot's ego view with the detected skel
 perceived group, formation and viewing angle), and its joining metrics.
 
 Perception runs on every frame and is drawn in magenta. ``--drive`` says what the controller
-acts on: ``oracle`` (the default for now: ground truth) or ``perception`` (the Perceiver's
-estimates, through :class:`perception.wrapper.PerceptionObservation`). ``--ego`` also saves a
+acts on: ``perception`` (the default: the Perceiver's estimates, through
+:class:`perception.wrapper.PerceptionObservation`, as on a real robot) or ``oracle`` (ground
+truth, the upper bound). ``--ego`` also saves a
 PNG of the first ego frame with the detected skeletons and their scores; ``--scene FILE:FRAME``
 joins a recorded group.
 """
@@ -41,8 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--drive",
         choices=("oracle", "perception"),
-        default="oracle",
-        help="what the controller acts on (default oracle: ground truth)",
+        default="perception",
+        help="what the controller acts on (default perception; oracle: ground truth)",
     )
     parser.add_argument(
         "--out",
@@ -150,13 +151,19 @@ def compose(base: Any, wrapper: Any, info: dict[str, Any]) -> np.ndarray:
         lo, hi = kp[ok, :2].min(axis=0).astype(int), kp[ok, :2].max(axis=0).astype(int)
         colour = PERCEIVED if i in members else (150, 150, 150)
         cv2.rectangle(ego, tuple(lo - 6), tuple(hi + 6), colour, 2)
-    text = (
-        "no group in view"
+    tracked = wrapper.last_group
+    lines = [
+        "frame: no group in view"
         if g is None
-        else f"{g.formation}  view {g.view_bin:+d} deg  conf {g.formation_confidence:.2f}"
-    )
-    cv2.putText(ego, text, (10, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (255, 255, 255), 3, cv2.LINE_AA)
-    cv2.putText(ego, text, (10, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.8, PERCEIVED, 2, cv2.LINE_AA)
+        else f"frame: {g.formation}  view {g.view_bin:+d} deg  conf {g.formation_confidence:.2f}",
+        "tracked: no group yet"
+        if tracked is None
+        else f"tracked: {tracked.formation}  view {tracked.view_bin:+d} deg",
+    ]
+    for row, text in enumerate(lines):
+        at = (10, 28 + 30 * row)
+        cv2.putText(ego, text, at, cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 3, cv2.LINE_AA)
+        cv2.putText(ego, text, at, cv2.FONT_HERSHEY_SIMPLEX, 0.7, PERCEIVED, 2, cv2.LINE_AA)
     h = PANEL_HEIGHT
     top = cv2.resize(top, (h, h), interpolation=cv2.INTER_AREA)
     ego = cv2.resize(
