@@ -295,6 +295,8 @@ def test_regression_on_synth(capsys):
     assert synth["T2/3"]["f1"] >= 0.97
     assert synth["T1"]["f1"] > 0.91
     assert all("Synth" in " ".join(f["tuned_on"]) for f in synth["tuned_on"])
+    # The other datasets may help the regressions; Synth itself never appears among them.
+    assert all(not any(a.startswith("Synth/") for a in f["auxiliary"]) for f in synth["tuned_on"])
     reported = [set(f["reported"]) for f in synth["tuned_on"]]
     tuned = [set(f["tuned_on"]) for f in synth["tuned_on"]]
     assert not (reported[0] & tuned[0]) and not (reported[1] & tuned[1])

@@ -5,17 +5,19 @@ searched for ``*.json``), groups them by their ``dataset`` field (CoffeeBreak's 
 pool into one dataset, each frame weighing the same), runs a detector over each sequence as a
 stream and scores it with :mod:`perception.group_metrics` at T = 2/3 and T = 1.
 
-Methods (``--method``): ``affinity`` (default; :class:`perception.groups.GroupTracker` with a
-learned pairwise model), ``votes`` (the tracker's facility-location vote model) and ``gcff``
-(a re-implementation of GCFF, Setti et al. 2015, the field's reference).
+Methods (``--method``): ``affinity`` (default; :class:`perception.groups.GroupTracker` with
+learned pair and membership models), ``votes`` (the tracker's facility-location vote model)
+and ``gcff`` (a re-implementation of GCFF, Setti et al. 2015, the field's reference).
 
 Honesty: a parameter tuned on a dataset never reports that dataset's frames. ``--protocol``:
 
 * ``cv`` (default; datasets without stored fits fall back to ``default``): blocked two-fold
-  cross-validation inside each dataset. Each sequence is cut
-  into its first and second half; each fold is reported with what was fitted / tuned on the
-  other fold only. Every frame is reported once, so the figures cover the same frames as
-  GCFF's. For ``gcff`` its two settings are chosen on the other fold from a grid.
+  cross-validation inside each dataset. Each sequence is cut into its first and second half;
+  each fold is reported with what was fitted / tuned on the other fold only (for affinity,
+  the two regressions also learn from the *other* datasets, down-weighted, listed as
+  ``auxiliary``; the memory, bias and threshold are chosen on the other fold alone). Every
+  frame is reported once, so the figures cover the same frames as GCFF's. For ``gcff`` its
+  two settings are chosen on the other fold from a grid.
 * ``lodo`` (affinity): leave one dataset out, fitted on the other two datasets.
 * ``default``: affinity's library model (fitted on all three released datasets, so refused on
   them); the vote model's untuned physical defaults.
@@ -23,9 +25,10 @@ Honesty: a parameter tuned on a dataset never reports that dataset's frames. ``-
   very sequence; in-sample, and flagged so in ``tuned_on``. These give the README's figures.
 
 ``--json`` prints one object: ``{"method", "protocol", "datasets": {NAME: {"T2/3": {"precision",
-"recall", "f1"}, "T1": {...}, "n_frames", "tuned_on": [{"reported", "tuned_on"}], "gcff",
-"beats_gcff", "ms_per_frame"}}}``. ``--tune PLAN`` fits instead of reporting and prints what
-it found (how ``perception.groups.AFFINITY`` and ``VOTES_TUNED`` were made; see
+"recall", "f1"}, "T1": {...}, "n_frames", "tuned_on": [{"reported", "tuned_on", "auxiliary"}],
+"gcff", "beats_gcff", "ms_per_frame"}}}``. ``--tune PLAN`` fits instead of reporting and prints
+what it found; with ``--write FILE`` it also stores the fits (how
+``perception/models/group_affinity.json`` and ``group_votes.json`` were made; see
 ``docs/groups.md``).
 """
 
@@ -765,14 +768,14 @@ def _plans(
         for fold, other in zip(FOLDS, reversed(FOLDS)):
             model = AffinityModel.from_dict(AFFINITY["cv"][name][other])
             factory = tracker_factory("affinity", params, model, scale)
-            plans.append((halves(recordings, fold), factory, list(model.tuned_on)))
+            plans.append((halves(recordings, fold), factory, _provenance(model)))
         return plans
     if protocol == "lodo":
         if name not in AFFINITY["lodo"]:
             raise ValueError(f"no leave-one-out affinity model for dataset {name!r}")
         model = AffinityModel.from_dict(AFFINITY["lodo"][name])
         factory = tracker_factory("affinity", params, model, scale)
-        return [(whole(recordings), factory, list(model.tuned_on))]
+        return [(whole(recordings), factory, _provenance(model))]
     if protocol == "default":
         model = AffinityModel.from_dict(AFFINITY["default"])
         if name in {label.split("/")[0] for label in model.tuned_on}:
@@ -783,6 +786,13 @@ def _plans(
         factory = tracker_factory("affinity", params, model, scale)
         return [(whole(recordings), factory, list(model.tuned_on))]
     raise ValueError("the affinity method reports with --protocol cv, lodo or default")
+
+
+def _provenance(model: AffinityModel) -> dict[str, list[str]]:
+    """What an affinity model saw: ``tuned_on`` (its own dataset's frames: both regressions
+    and the memory / bias / threshold choice) and ``auxiliary`` (other datasets that helped
+    the regressions only)."""
+    return {"tuned_on": list(model.tuned_on), "auxiliary": list(model.auxiliary)}
 
 
 def report_dataset(
@@ -804,7 +814,10 @@ def report_dataset(
         truths += t
         detections += d
         total_ms += ms * len(t)
-        folds.append({"reported": [s.label for s in splits], "tuned_on": tuned_on})
+        fold = {"reported": [s.label for s in splits], "tuned_on": tuned_on}
+        if isinstance(tuned_on, dict):  # affinity: the tuning frames and the other datasets
+            fold = {"reported": fold["reported"], **tuned_on}
+        folds.append(fold)
     results = evaluate_frames(truths, detections)
     out: dict[str, Any] = {k: v.as_dict() for k, v in results.items()}
     out["n_frames"] = len(truths)
@@ -873,6 +886,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--budget", type=int, default=80, help="vote tuner: this many random samples, as many local"
     )
+    parser.add_argument(
+        "--write",
+        type=Path,
+        default=None,
+        metavar="JSON",
+        help="with --tune: also store the fits in this file, in the layout of "
+        "perception/models/group_affinity.json or group_votes.json (cv/NAME/FOLD, lodo/NAME, "
+        "default), keeping its other entries",
+    )
 
 
 def _tune_command(args: argparse.Namespace, datasets: dict[str, list[Recording]]) -> int:
@@ -899,8 +921,26 @@ def _tune_command(args: argparse.Namespace, datasets: dict[str, list[Recording]]
                 "stride_m": setting[0],
                 "mdl_m2": setting[1],
             }
+    if args.write is not None:
+        store_fits(args.write, args.tune, out)
     print(json.dumps(out, indent=None if args.json else 2))
     return 0
+
+
+def store_fits(path: Path, plan: str, fits: dict[str, Any]) -> None:
+    """Merge the fits of one tuning plan into a stored settings file (created if missing):
+    ``cv-first`` / ``cv-second`` under ``cv/NAME/first|second``, ``lodo`` under
+    ``lodo/NAME``, ``all`` as ``default``. Other entries are kept."""
+    stored: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
+    if plan in ("cv-first", "cv-second"):
+        fold = plan.split("-")[1]
+        for name, entry in fits.items():
+            stored.setdefault("cv", {}).setdefault(name, {})[fold] = entry
+    elif plan == "lodo":
+        stored.setdefault("lodo", {}).update(fits)
+    else:
+        stored["default"] = fits["default"]
+    path.write_text(json.dumps(stored, indent=1) + "\n")
 
 
 def _table(report: dict[str, Any]) -> str:
@@ -918,6 +958,8 @@ def _table(report: dict[str, Any]) -> str:
             )
         for fold in res["tuned_on"]:
             tuned = fold["tuned_on"]
+            if fold.get("auxiliary"):
+                tuned = list(tuned) + [f"(helped by {', '.join(fold['auxiliary'])})"]
             tuned_text = tuned if isinstance(tuned, str) else ", ".join(tuned)
             lines.append(
                 f"{'':<14} reported {', '.join(fold['reported'])} <- tuned on {tuned_text}"
