@@ -12,13 +12,18 @@ person form a group (graph cuts with a label cost, alternating with re-estimatin
 Two methods build on that idea here (``docs/groups.md`` has the details and the measurements):
 
 ``"affinity"`` (default)
-    A pairwise model of "these two share an F-formation": a logistic regression over GCFF's
-    evidence made robust (the two people's votes compared at three strides, their facing errors
-    beyond half the orientation quantum, whether a third person stands between them, their
-    best shared o-space, their neighbourhood), each also computed with a smoothed facing.
-    Groups are the correlation clustering of the pair logits; the tracker averages logits over
-    frames. The weights are *fitted* on recorded, annotated groups (:data:`AFFINITY` stores
-    them with the frames they saw). The centre is the vote model's fit to the members.
+    GCFF's alternation of labelling and o-space centres, with learned costs. A pair model
+    (logistic regression over GCFF's evidence made robust: the two people's votes compared at
+    three strides, their facing errors beyond half the orientation quantum, whether a third
+    person stands between them, their best shared o-space, their neighbourhood, each also
+    with a smoothed facing) gives "these two share an F-formation" logits; their exact
+    correlation clustering proposes groups. Then each group's o-space centre is placed (the
+    mean of its members' votes) and everyone joins the group whose learned *membership*
+    logit is best (distance and facing to the centre, ring radius, pair logits to the
+    members, visibility), until nothing changes; groups merge while a union explains its
+    members better (GCFF's label cost, learned). The tracker averages pair logits over frames.
+    The weights are *fitted* on recorded, annotated groups (:data:`AFFINITY` stores them
+    with the frames they saw).
 ``"votes"``
     A facility-location vote model with parameters in metres: a person's cost for a centre
     separates distance (a stride range) and direction (a dead zone of half the orientation
@@ -719,8 +724,9 @@ def _facing_rows(
     # (2, 4, P): from i, then from j, towards the candidates (strides _CANDIDATE_STRIDES).
     q = towards[:, None, :] + _CANDIDATE_STRIDES * ((both[0] + both[1]) * frames)[:, None, :]
     err = np.abs(np.arctan2(q.imag, q.real))
-    err -= dead
-    np.maximum(err, 0.0, out=err)
+    if dead:  # quantised facings: errors within half the lattice step cost nothing
+        err -= dead
+        np.maximum(err, 0.0, out=err)
     worse = np.maximum(err[0], err[1])  # (4, P) the worse of the two at each candidate
     pick = worse.argmin(axis=0)
     gaps = np.abs(_STRIDES * (both[0] - both[1]) - dz, out=out[3:6])
@@ -911,15 +917,14 @@ def correlation_clustering(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray) 
     weights = np.zeros((n, n))
     weights[i, j] = w
     weights[j, i] = w
-    np.fill_diagonal(weights, 0.0)
     pairs = _pairs(n)
-    return _cluster(weights, weights.take(pairs.flat), pairs)
+    return _cluster(weights.take(pairs.flat), pairs)
 
 
-def _cluster(weights: np.ndarray, pair_weights: np.ndarray, pairs: _Pairs) -> np.ndarray:
-    """Correlation clustering of a symmetric ``(n, n)`` weight matrix (zero diagonal; also
-    given per pair in np.triu_indices order): labels (each a member's index) maximising the
-    summed weight of the pairs put together.
+def _cluster(pair_weights: np.ndarray, pairs: _Pairs) -> np.ndarray:
+    """Correlation clustering of people whose pair weights are ``pair_weights`` (in
+    np.triu_indices order): labels (each a member's index) maximising the summed weight of
+    the pairs put together.
 
     An optimal clustering never puts together people from two components of the graph of
     positive weights (splitting such a cluster along the components removes only negative
@@ -928,7 +933,7 @@ def _cluster(weights: np.ndarray, pair_weights: np.ndarray, pairs: _Pairs) -> np
     partitions (ties: fewest clusters, then :func:`_partitions`' order); beyond, by a greedy
     search (:func:`_greedy_clustering`).
     """
-    n = len(weights)
+    n = len(pairs.diagonal)
     labels = np.arange(n)
     positive = (pair_weights > 0.0).nonzero()[0]
     if len(positive) == 0:
@@ -961,14 +966,17 @@ def _cluster(weights: np.ndarray, pair_weights: np.ndarray, pairs: _Pairs) -> np
             for a in members:
                 labels[a] = members[0]
         elif m > EXACT_CLUSTERING_MAX:
-            sub = _greedy_clustering(weights[np.ix_(members, members)].tolist())
+            square = pair_weights[pairs.index[np.ix_(members, members)]]
+            np.fill_diagonal(square, 0.0)
+            sub = _greedy_clustering(square.tolist())
             for local, a in enumerate(members):
                 labels[a] = members[sub[local]]
         else:
             partition_labels, together = _partitions(m)
             local = _pairs(m)
             index = np.array(members)
-            best = (together @ weights[index[local.i], index[local.j]]).argmax()
+            inside = pair_weights[pairs.index[index[local.i], index[local.j]]]
+            best = (together @ inside).argmax()
             labels[index] = index[partition_labels[best]]
     return labels
 
@@ -1090,15 +1098,17 @@ def _member_rows(
     r = np.abs(v, out=out[0])
     towards = v * fc
     err = np.abs(np.arctan2(towards.imag, towards.real, out=out[3]), out=out[3])
-    err -= dead
-    np.maximum(err, 0.0, out=err)
+    if dead:
+        err -= dead
+        np.maximum(err, 0.0, out=err)
     if fc_slow is fc:
         out[4] = err
     else:
         towards = v * fc_slow
         slow = np.abs(np.arctan2(towards.imag, towards.real, out=out[4]), out=out[4])
-        slow -= dead
-        np.maximum(slow, 0.0, out=slow)
+        if dead:
+            slow -= dead
+            np.maximum(slow, 0.0, out=slow)
     np.minimum(err, out[4], out=out[5])
     np.multiply(err, r, out=out[6])
     if weight is None or size is None:
@@ -1119,8 +1129,9 @@ def _member_rows(
     # matters: the other member of a pair projects exactly onto the pair's centre (the
     # centre lies on the circle over the two), which must not count as in between.
     seen = delta * v.conjugate()[:, :, None]  # (G, a, k)
-    between = r[:, None, :] < (r - _TIE)[:, :, None]
-    between &= seen.real < (r * (r - _TIE))[:, :, None]
+    short = r - _TIE
+    between = r[:, None, :] < short[:, :, None]
+    between &= seen.real < (r * short)[:, :, None]
     offset = _minimum(np.where(between, np.abs(seen.imag), BLOCK_CAP * r[:, :, None]), axis=2)
     np.divide(offset, np.maximum(r, 1e-9), out=out[10])
     return out, ring[:, 0]
@@ -1185,7 +1196,7 @@ def _affinity_groups(
     pairs = _pairs(n)
     logits = w[pairs.index]
     logits.flat[pairs.diagonal] = 0.0
-    clusters = _cluster(logits + bias, w + bias, pairs)
+    clusters = _cluster(w + bias, pairs)
     counts = np.bincount(clusters, minlength=n)
     sizable = (counts >= 2).nonzero()[0]  # labels of clusters of two or more
     if len(sizable) == 0:
@@ -1239,10 +1250,13 @@ def _affinity_groups(
         own, unions, union_scores, centers, radii = scores
         if len(mask) < 2:
             break
+        clears = np.logical_and.reduce(union_scores > threshold, axis=1, where=unions)
+        if not clears.any():  # the usual case: no union is a group at all
+            break
         table = _pairs(len(mask))
         total = _add(own * mask, axis=1)
         gain = _add(union_scores * unions, axis=1) - total[table.i] - total[table.j]
-        gain[~np.logical_and.reduce(union_scores > threshold, axis=1, where=unions)] = -np.inf
+        gain[~clears] = -np.inf
         k = gain.argmax()
         if not gain[k] > 0.0:
             break
@@ -1358,9 +1372,10 @@ def detect(
 
     ``x, y`` are ground positions in units of ``metres_per_unit`` metres (1.0: metres, 0.01:
     centimetres), ``theta`` facing directions [rad]. ``method`` is ``"affinity"`` (the learned
-    pairwise model, :func:`default_affinity` unless ``affinity`` is given; ``params`` then
-    only shape the o-space centre fit) or ``"votes"`` (the facility-location vote model with
-    ``params``). Centres come back in the input's units.
+    models, :func:`default_affinity` unless ``affinity`` is given; of ``params`` only
+    ``orientation_quantum`` matters) or ``"votes"`` (the facility-location vote model with
+    ``params``). Centres come back in the input's units. The affinity method takes about
+    0.2 ms of one core for up to ten people (``docs/groups.md``).
     """
     if not metres_per_unit > 0:
         raise ValueError(f"metres_per_unit must be > 0, got {metres_per_unit}")
