@@ -688,6 +688,8 @@ def _pairs(n: int) -> _Pairs:
             np.arange(n)[:, None],
             np.concatenate([i, j]),
         )
+        for array in vars(table).values():
+            array.flags.writeable = False  # shared by every caller: read only
         _PAIRS[n] = table
     return table
 
@@ -906,6 +908,8 @@ def _partitions(m: int) -> tuple[np.ndarray, np.ndarray]:
         labels = np.array(strings)
         i, j = np.triu_indices(m, 1)
         table = (labels, (labels[:, i] == labels[:, j]).astype(float))
+        for array in table:
+            array.flags.writeable = False
         _PARTITIONS[m] = table
     return table
 
