@@ -105,6 +105,10 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
     calibrate : also fit ``CalibratedClassifierCV`` so that ``predict_proba`` works.
     mirror : train on every group's mirror image too, with labels of this kind
         (``"formation"``, ``"angle"``, ``"joint"``, see :func:`mirror_label`); ``None``: not.
+    round_support_vectors : keep the fitted support vectors at float32 precision (still
+        float64 arrays, which libsvm needs): the model file's largest array then compresses
+        to about half, and the decisions move by about 1e-7 of the kernel's scale. ``predict``
+        is this rounded SVC's own.
     n_jobs : workers of the grid search.
     random_state : seed of the fold shuffling.
     """
@@ -117,6 +121,7 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
         cv: int = 3,
         calibrate: bool = True,
         mirror: str | None = None,
+        round_support_vectors: bool = False,
         n_jobs: int | None = None,
         random_state: int = 0,
     ) -> None:
@@ -126,6 +131,7 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
         self.cv = cv
         self.calibrate = calibrate
         self.mirror = mirror
+        self.round_support_vectors = round_support_vectors
         self.n_jobs = n_jobs
         self.random_state = random_state
 
@@ -204,6 +210,9 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
         else:
             self.calibrated_ = None
             numeric = tuned.fit(Z, labels)
+        if self.round_support_vectors:
+            svc = numeric["svc"]
+            svc.support_vectors_ = svc.support_vectors_.astype(np.float32).astype(np.float64)
         self.pipeline_ = Pipeline(
             [("features", self.features_), ("scale", numeric["scale"]), ("svc", numeric["svc"])]
         )
@@ -231,6 +240,7 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         state.setdefault("mirror", None)  # model files from before mirror training
+        state.setdefault("round_support_vectors", False)
         super().__setstate__(state)
 
     def __getstate__(self) -> dict[str, Any]:
@@ -279,6 +289,8 @@ class CompiledRBF:
     decision values differ in rounding only (below 1e-11 on the shipped models); a vote could
     flip only on a decision that close to zero.
     """
+
+    BLOCK = 128  # samples per block: the padded kernel of a block stays a few megabytes
 
     def __init__(self, scaler: StandardScaler, svc: SVC) -> None:
         check_is_fitted(svc, "support_vectors_")
@@ -331,6 +343,10 @@ class CompiledRBF:
     def decision_ovo(self, X: np.ndarray) -> np.ndarray:
         """libsvm's one-vs-one decision values ``(n, n_pairs)`` of raw (unscaled) features."""
         Z = (np.asarray(X, dtype=np.float64) - self.mean) / self.scale
+        return self._decision(Z)
+
+    def _decision(self, Z: np.ndarray) -> np.ndarray:
+        # Float64 decisions of standardised features.
         d2 = (
             np.einsum("ij,ij->i", Z, Z)[:, None]
             + self.support_sq
@@ -349,11 +365,18 @@ class CompiledRBF:
             raise ValueError(f"expected features (n, {len(self.mean)}), got {X.shape}")
         if self.n_classes < 2 or len(X) == 0:
             return np.zeros(len(X), dtype=np.int64)
-        winner = np.where(self.decision_ovo(X) > 0.0, self.first, self.second)
-        offsets = self.n_classes * np.arange(len(X))[:, None]
-        votes = np.bincount((winner + offsets).ravel(), minlength=len(X) * self.n_classes).reshape(
-            len(X), self.n_classes
-        )
+        out = np.empty(len(X), dtype=np.int64)
+        for at in range(0, len(X), self.BLOCK):
+            Z = (X[at : at + self.BLOCK] - self.mean) / self.scale
+            out[at : at + len(Z)] = self._vote(self._decision(Z))
+        return out
+
+    def _vote(self, decision: np.ndarray) -> np.ndarray:
+        # libsvm's vote: each pair's winner gets one; the first class with most votes wins.
+        n, k = len(decision), self.n_classes
+        winner = np.where(decision > 0.0, self.first, self.second)
+        offsets = k * np.arange(n)[:, None]
+        votes = np.bincount((winner + offsets).ravel(), minlength=n * k).reshape(n, k)
         return np.argmax(votes, axis=1)
 
 

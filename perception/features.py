@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, TransformerMixin
+from sklearn.exceptions import NotFittedError
 from sklearn.utils.validation import check_is_fitted
 
 from fjoin_env.formations import PAPER_FORMATIONS
@@ -437,7 +438,7 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
 
     def transform(self, X: Sequence[GroupLike]) -> np.ndarray:
         """Encode each group into one row; shape ``(len(X), n_output_features_)``."""
-        check_is_fitted(self, "n_output_features_")
+        _fitted(self, "n_output_features_")
         groups = as_groups(X)
         out = np.zeros((len(groups), self.n_output_features_))
         slots = [_slot_indices(g.keypoints, int(self.max_people)) for g in groups]
@@ -906,18 +907,19 @@ class OrientationRegressor(RegressorMixin, BaseEstimator):
             early_stopping=True,
             n_iter_no_change=15,
         ).fit(self.scaler_.transform(Z), np.column_stack([np.cos(theta), np.sin(theta)]))
+        compact_mlp(self.mlp_)
         return self
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """View-relative yaw [rad] of each pose."""
-        check_is_fitted(self, "mlp_")
+        _fitted(self, "mlp_")
         if len(X) == 0:
             return np.zeros(0)
         return self.predict_encoded(single_pose_encoding(X))
 
     def predict_encoded(self, Z: np.ndarray) -> np.ndarray:
         """:meth:`predict` of poses already encoded by :func:`single_pose_encoding`."""
-        check_is_fitted(self, "mlp_")
+        _fitted(self, "mlp_")
         if len(Z) == 0:
             return np.zeros(0)
         z = _mlp_forward(self.scaler_, self.mlp_, np.asarray(Z, dtype=np.float64))
@@ -933,6 +935,27 @@ def view_relative_yaw(body_yaw: np.ndarray, ground_xy: np.ndarray) -> np.ndarray
     """Robot-frame yaw [rad] -> yaw relative to facing the camera (0 = facing it)."""
     bearing = np.arctan2(ground_xy[:, 1], ground_xy[:, 0])
     return np.angle(np.exp(1j * (np.asarray(body_yaw) - bearing - np.pi)))
+
+
+def _fitted(estimator: Any, attribute: str) -> None:
+    # check_is_fitted for the per-frame calls: scikit-learn's own inspects every attribute
+    # (tens of microseconds); this reads the one that fit sets.
+    if not hasattr(estimator, attribute):
+        raise NotFittedError(
+            f"This {type(estimator).__name__} instance is not fitted yet. Call 'fit' with "
+            "appropriate arguments before using this estimator."
+        )
+
+
+def compact_mlp(mlp: Any) -> Any:
+    """Drop what a fitted ``MLPRegressor`` keeps only to train on (Adam's moments, the early
+    stopping's copy of the best weights): four fifths of its size in a model file, nothing
+    that predictions read. Returns ``mlp``, changed in place."""
+    mlp._optimizer = None
+    for name in ("_best_coefs", "_best_intercepts"):
+        if hasattr(mlp, name):
+            delattr(mlp, name)
+    return mlp
 
 
 def _mlp_forward(scaler: Any, mlp: Any, Z: np.ndarray) -> np.ndarray:
@@ -1030,6 +1053,7 @@ class GroundRegressor(RegressorMixin, BaseEstimator):
             self.scaler_.transform(Z),
             np.column_stack([np.log(reach), np.arctan2(xy[:, 1], xy[:, 0])]),
         )
+        compact_mlp(self.mlp_)
         return self
 
     def predict(
@@ -1042,7 +1066,7 @@ class GroundRegressor(RegressorMixin, BaseEstimator):
 
         ``image_size`` (checked against the training one) and ``pose_encoding`` (the poses'
         :func:`single_pose_encoding`, when already computed) are optional."""
-        check_is_fitted(self, "mlp_")
+        _fitted(self, "mlp_")
         if image_size is not None and tuple(int(v) for v in image_size) != self._size():
             raise ValueError(
                 f"this GroundRegressor was trained on {self._size()} images, "

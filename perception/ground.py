@@ -44,6 +44,7 @@ _HIPS = (KEYPOINT_INDEX["left_hip"], KEYPOINT_INDEX["right_hip"])
 _ANKLES = (KEYPOINT_INDEX["left_ankle"], KEYPOINT_INDEX["right_ankle"])
 _TORSO = _SHOULDERS + _HIPS
 _HEAD = (_NOSE,) + _EYES + _EARS
+_BODY = np.array(_TORSO + _HEAD)  # what a depth position is read from
 
 
 @dataclass(frozen=True)
@@ -139,9 +140,10 @@ class GroundProjector:
     def rays(self, uv: np.ndarray) -> np.ndarray:
         """Robot-frame directions (n, 3) of pixels (n, 2), scaled so camera depth is 1."""
         k = self.intrinsics
-        cam = np.stack(
-            [(uv[:, 0] - k.cx) / k.fx, (uv[:, 1] - k.cy) / k.fy, np.ones(len(uv))], axis=1
-        )
+        cam = np.empty((len(uv), 3))
+        cam[:, 0] = (uv[:, 0] - k.cx) / k.fx
+        cam[:, 1] = (uv[:, 1] - k.cy) / k.fy
+        cam[:, 2] = 1.0
         return cam @ self.rot
 
     def with_depth(self, uv: np.ndarray, depth: np.ndarray) -> np.ndarray:
@@ -170,11 +172,12 @@ class GroundProjector:
             return [e for e in (self.estimate(p, depth, learned=False) for p in poses) if e]
         if not poses:
             return []
-        centres, sources = self.positions(np.stack([p.keypoints for p in poses]), depth)
+        allkp = np.stack([p.keypoints for p in poses])
+        centres, sources = self.positions(allkp, depth)
         keep = [i for i, src in enumerate(sources) if src]
         if not keep:
             return []
-        kept = np.stack([poses[i].keypoints for i in keep])
+        kept = allkp[keep]
         encoding = None
         if hasattr(self.orientation, "predict_encoded"):
             from perception.features import single_pose_encoding
@@ -208,26 +211,28 @@ class GroundProjector:
         as :meth:`estimate` finds them, vectorised over the poses."""
         kp = np.asarray(keypoints, dtype=np.float64).reshape(-1, 17, 3)
         n = len(kp)
-        ok = np.isfinite(kp).all(axis=2) & (kp[:, :, 2] >= MIN_SCORE)
+        ok = np.logical_and.reduce(np.isfinite(kp), axis=2) & (kp[:, :, 2] >= MIN_SCORE)
+        seen = np.logical_or.reduce(ok, axis=1).tolist()
         centres = np.full((n, 2), np.nan)
         sources = [""] * n
         if depth is not None and n:
             h, w = depth.shape
-            body = np.array(_TORSO + _HEAD)
-            uv = np.where(ok[:, body, None], kp[:, body, :2], 0.0)  # (n, 9, 2)
-            cols = np.clip(uv[..., 0].astype(int), 0, w - 1)
-            rows = np.clip(uv[..., 1].astype(int), 0, h - 1)
+            body_ok = ok[:, _BODY]
+            uv = np.where(body_ok[..., None], kp[:, _BODY, :2], 0.0)  # (n, 9, 2)
+            # (np.clip's Python wrapper costs more than the two ufuncs it calls)
+            cols = np.minimum(np.maximum(uv[..., 0].astype(int), 0), w - 1)
+            rows = np.minimum(np.maximum(uv[..., 1].astype(int), 0), h - 1)
             d = depth[rows, cols].astype(float)
-            good = ok[:, body] & np.isfinite(d) & (d > 0.05)
-            rays = self.rays(uv.reshape(-1, 2)).reshape(n, len(body), 3)
+            good = body_ok & np.isfinite(d) & (d > 0.05)
+            rays = self.rays(uv.reshape(-1, 2)).reshape(n, len(_BODY), 3)[..., :2]
             # Depth sees the surface: the axis lies a little further along each ray.
-            flat = rays[..., :2] / np.linalg.norm(rays[..., :2], axis=2, keepdims=True)
-            axis = (self.origin[:2] + rays[..., :2] * d[..., None]) + SURFACE_TO_CENTRE * flat
+            length = np.sqrt(np.add.reduce(rays * rays, axis=2, keepdims=True))
+            axis = (self.origin[:2] + rays * d[..., None]) + SURFACE_TO_CENTRE * (rays / length)
             found = _masked_median(axis, good)
-            for i in np.flatnonzero(good.any(axis=1)):
+            for i in np.flatnonzero(np.logical_or.reduce(good, axis=1)):
                 centres[i], sources[i] = found[i], "depth"
         for i in range(n):
-            if not sources[i] and ok[i].any():
+            if not sources[i] and seen[i]:
                 centre, source = self._plane_position(kp[i], ok[i])
                 if centre is not None:
                     centres[i], sources[i] = centre, source

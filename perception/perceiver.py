@@ -13,10 +13,13 @@ Pipeline, every step in the robot frame (x forward, y left, metres):
    nearest the robot among those seen well (mean member confidence at least
    ``WELL_SEEN``; if none is, the nearest of all); or a point ``(x, y)`` in the robot frame,
    the group nearest it (a tracker keeps its group this way).
-5. **Formation and viewing angle**: the paper's joint SVM (formation and angle bin in one
-   class) on the members' keypoints when its model is loaded and the geometry says the group
-   is one of the paper's four; otherwise the shape recognised from the estimated positions
-   and orientations (:func:`fjoin_env.formations.recognise`, confidence: the members' mean
+5. **Formation and viewing angle**: the paper's SVMs on the members' keypoints when the
+   geometry says the group is one of the paper's four: the formation SVM, then the angle SVM
+   given that formation (the paper's cascade; ``fjoin train perception`` measured it as
+   accurate as the joint SVM, 0.926 against 0.924 joint accuracy on the held-out split, at
+   half the support vectors a frame), or the joint SVM (formation and angle bin in one class)
+   when only it is loaded; otherwise the shape recognised from the estimated positions and
+   orientations (:func:`fjoin_env.formations.recognise`, confidence: the members' mean
    confidence) and the viewing angle of the robot against the widest gap's direction.
 6. **Joining spots**: :func:`fjoin_env.formations.joining_spots` on the members' estimated
    positions round the estimated o-space centre.
@@ -137,10 +140,11 @@ class Perceiver:
         self.group_params = group_params or GroupParams()
         self.target = _check_target(target)
         self.robot_radius = robot_radius
-        joint = self.models.get("joint")
-        encoder = getattr(getattr(joint, "features_", None), "orientation", None)
-        # The people's learned facings can stand in for the joint encoding's own regressor
-        # only when it is the same regressor (``fjoin train perception`` ships one for both).
+        self._route = svm_route(self.models)
+        first = self.models.get("formation" if self._route == "cascade" else "joint")
+        encoder = getattr(getattr(first, "features_", None), "orientation", None)
+        # The people's learned facings can stand in for the encoding's own regressor only when
+        # it is the same regressor (``fjoin train perception`` ships one for all).
         self._shared_view_yaw = same_regressor(self.projector.orientation, encoder)
 
     # -- entry points --------------------------------------------------------------------------
@@ -212,8 +216,8 @@ class Perceiver:
         check = formation if formation != "other" else "circle"
         angle = viewing_angle(check, center, widest, (0.0, 0.0))
         view = viewing_bin(check, angle)
-        if formation in PAPER_FORMATIONS and "joint" in self.models:
-            formation, view = split_joint_label(self._classify_joint([people[m] for m in members]))
+        if formation in PAPER_FORMATIONS and self._route is not None:
+            formation, view = self._classify([people[m] for m in members])
             methods["formation"] = methods["view_angle"] = "svm"
         return GroupSeen(
             members,
@@ -228,16 +232,18 @@ class Perceiver:
             methods,
         )
 
-    def _classify_joint(self, members: list[PersonEstimate]) -> str:
-        """The paper's joint formation + viewing-angle SVM on the members' keypoints: one
-        decision for both.
+    def _classify(self, members: list[PersonEstimate]) -> tuple[str, int]:
+        """Formation and viewing-angle bin of the members from the paper's SVMs.
 
-        The members' learned view-relative facings and single-pose encodings go along with
-        their keypoints, so that the geometric encoding runs neither the orientation regressor
-        nor the encoding a second time (the same regressor and function gave them, so the
-        features are the same). ``predict`` only: with 27 classes,
-        calibrated probabilities cost several milliseconds a frame, over the Perceiver's
-        budget; the formation's confidence stays the members' mean pose confidence.
+        Cascade: the formation SVM on the members' encoding, then the angle SVM on the same
+        row with the predicted formation's one-hot appended - exactly the angle classifier's
+        own encoding of the group with that formation (:func:`svm_route` checks that the two
+        encodings agree), computed once. Joint: the 27-class SVM. The members' learned
+        view-relative facings and single-pose encodings go along with their keypoints, so
+        that the encoding runs neither the orientation regressor nor the single-pose encoding
+        a second time (the same regressor and function gave them: the features are the
+        same). Decisions only: calibrated probabilities would cost milliseconds a frame, so
+        the formation's confidence stays the members' mean pose confidence.
         """
         keypoints = np.stack([p.pose.keypoints for p in members])
         view_yaw = [p.view_yaw for p in members]
@@ -248,7 +254,14 @@ class Perceiver:
             view_yaw=np.array(view_yaw, dtype=float) if known else None,
             pose_encoding=None if any(e is None for e in encoding) else np.stack(encoding),
         )
-        return str(self.models["joint"].predict([group])[0])
+        if self._route == "joint":
+            return split_joint_label(self.models["joint"].predict([group])[0])
+        formation_svm, angle_svm = self.models["formation"], self.models["angle"]
+        row = formation_svm.features_.transform([group])
+        kind = str(formation_svm.classes_[formation_svm.compiled().predict_index(row)[0]])
+        onehot = np.array([[f == kind for f in angle_svm.features_.formations]], dtype=float)
+        row = np.concatenate([row, onehot], axis=1)
+        return kind, int(angle_svm.classes_[angle_svm.compiled().predict_index(row)[0]])
 
     def _choose(self, groups: list[GroupSeen], target: str | tuple[float, float]) -> int | None:
         if not groups:
@@ -262,14 +275,44 @@ class Perceiver:
         return min(seen, key=lambda i: float(np.hypot(*groups[i].center)))
 
 
+def svm_route(models: dict[str, Any]) -> str | None:
+    """Which of the loaded SVMs decide formation and angle: ``"cascade"`` (formation, then
+    angle) when both are loaded and the angle SVM's encoding is the formation SVM's with the
+    formation one-hot appended (same encoding, parameters and regressors); else ``"joint"``
+    when the joint SVM is loaded; else ``None`` (geometry decides)."""
+    formation_svm, angle_svm = models.get("formation"), models.get("angle")
+    if formation_svm is not None and angle_svm is not None:
+        ff = getattr(formation_svm, "features_", None)
+        fa = getattr(angle_svm, "features_", None)
+        keys = ("encoding", "max_people", "label_encoding", "formations", "camera")
+        if (
+            ff is not None
+            and fa is not None
+            and not ff.formation_feature
+            and fa.formation_feature
+            and all(getattr(ff, k) == getattr(fa, k) for k in keys)
+            and fa.n_output_features_ == ff.n_output_features_ + len(fa.formations)
+            and _same_or_none(ff.orientation, fa.orientation)
+            and _same_or_none(getattr(ff, "ground", None), getattr(fa, "ground", None))
+        ):
+            return "cascade"
+    return "joint" if "joint" in models else None
+
+
+def _same_or_none(a: Any, b: Any) -> bool:
+    return (a is None and b is None) or same_regressor(a, b)
+
+
 def same_regressor(a: Any, b: Any) -> bool:
-    """Whether two fitted orientation regressors (bare or in a ``FrozenEstimator``) hold the
-    same scaler and network weights, so give the same predictions."""
+    """Whether two fitted regressors (orientation or ground, bare or in a ``FrozenEstimator``)
+    have the same parameters, scaler and network weights, so give the same predictions."""
     a, b = (getattr(r, "estimator", r) for r in (a, b))
     if a is None or b is None:
         return False
     if a is b:
         return True
+    if type(a) is not type(b) or a.get_params() != b.get_params():
+        return False
     try:
         arrays_a = [a.scaler_.mean_, a.scaler_.scale_, *a.mlp_.coefs_, *a.mlp_.intercepts_]
         arrays_b = [b.scaler_.mean_, b.scaler_.scale_, *b.mlp_.coefs_, *b.mlp_.intercepts_]

@@ -176,3 +176,14 @@ def test_mirror_training_keeps_twins_in_one_fold(views) -> None:
     assert clf.n_support_vectors_ > 0 and len(clf.classes_) == 27
     assert np.mean(clf.predict(groups) == np.array(labels)) > 0.8
     assert clf.predict_proba(groups[:3]).shape == (3, 27)  # calibrated on twin-aware folds
+
+
+def test_rounded_support_vectors_are_float32_values(views) -> None:
+    groups, kinds, _ = views
+    clf = formation_classifier(calibrate=False, round_support_vectors=True, **SMALL)
+    clf.fit(groups, kinds)
+    sv = clf.pipeline_["svc"].support_vectors_
+    assert sv.dtype == np.float64
+    np.testing.assert_array_equal(sv.astype(np.float32).astype(np.float64), sv)
+    Z = clf.features_.transform(groups)
+    np.testing.assert_array_equal(clf.predict(groups), clf.pipeline_[1:].predict(Z))

@@ -116,3 +116,21 @@ def test_positions_at_once_are_the_pose_by_pose_ones():
         for a, b in zip(batch, one, strict=True):
             np.testing.assert_array_equal(a.position, b.position)
             assert a.confidence == b.confidence and a.view_yaw is not None
+
+
+def test_the_cascade_is_the_formation_then_angle_classifiers():
+    from perception.features import Group, with_formations
+    from perception.perceiver import svm_route
+
+    env, frame = rendered(2, formations=["triangle"])
+    perceiver = Perceiver(frame.intrinsics, CameraMount.from_camera_config(env.config["camera"]))
+    assert svm_route(perceiver.models) == "cascade"  # the shipped models share one encoding
+    assert svm_route({"joint": perceiver.models["joint"]}) == "joint" and svm_route({}) is None
+    poses = perceiver.detector.detect(frame, np.random.default_rng(0)).poses
+    people = perceiver.projector.estimate_all(poses, frame.depth)
+    assert len(people) >= 2
+    for members in (people[:2], people[-2:], people[:3]):
+        kind, view = perceiver._classify(members)
+        group = Group(np.stack([p.pose.keypoints for p in members]))
+        assert kind == perceiver.models["formation"].predict([group])[0]
+        assert view == perceiver.models["angle"].predict(with_formations([group], [kind]))[0]

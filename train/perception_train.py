@@ -11,12 +11,13 @@ Steps, all seeded (same seed, same datasets, same models, same figures):
 3. CRF (Table I): feature set (paper / geometric) and c1 chosen by 3-fold CV on the group
    set's training split, then fitted on all of it, each frame also mirrored;
 4. SVMs (Tables II-IV): the formation classifier is tuned (C, gamma by GridSearchCV) for each
-   encoding (:data:`ENCODINGS`: the paper's, geometric, geometric with the group's view) on
-   the training split; the one with the best CV score is kept, and the angle and joint
-   classifiers use it. Every classifier also trains on each group's mirror image (its label
-   mirrored, :func:`perception.classifiers.mirror_label`; a group and its twin always in the
-   same fold). The angle classifier gets the formation as an extra feature (true formations
-   to train, the formation classifier's predictions to test) and only the group's members;
+   encoding (:data:`ENCODINGS`: the paper's, trained as the paper did, and geometric with the
+   group's view, trained also on each group's mirror image, its label mirrored by
+   :func:`perception.classifiers.mirror_label`, a group and its twin always in the same fold)
+   on the training split; the one with the best CV score is kept, and the angle and joint
+   classifiers use it, trained the same way. The angle classifier gets the formation as an
+   extra feature (true formations to train, the formation classifier's predictions to test)
+   and only the group's members;
 5. the rule-based baseline (its two thresholds tuned on the training split) on the same test
    split;
 6. everything again on the shifted sets, which no step above ever saw;
@@ -101,12 +102,14 @@ CRF_GRID: dict[str, list[Any]] = {
     "c1": [0.05, 0.5],
     "c2": [0.01],
 }
-ENCODINGS = ("paper", "geometric", "geometric_view")
-# The SVMs' search: C, and gamma in multiples of 1 / n_features (scikit-learn's "scale").
-SVM_GRID: dict[str, tuple[float, ...]] = {
-    "C_grid": (3.0, 10.0, 30.0),
-    "gamma_grid": (0.5, 1.0, 2.0),
-}
+# Encodings compared, and whether each trains on mirror images too. (The plain geometric
+# encoding, "geometric_view" without the view cues, scored 0.874 in 3-fold CV of the joint
+# classifier on the 4,704-frame set against 0.893 with them, so it is no longer searched.)
+ENCODINGS = ("paper", "geometric_view")
+MIRRORED = {"paper": False, "geometric_view": True}
+# The SVMs' search: C, and gamma in multiples of 1 / n_features (scikit-learn's "scale"); the
+# optimum of wider searches on the training split (C 3-300, gamma 0.5-2) lay inside it.
+SVM_GRID: dict[str, tuple[float, ...]] = {"C_grid": (10.0, 30.0), "gamma_grid": (0.5, 1.0)}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -305,14 +308,21 @@ def train_and_evaluate(
     kinds_train = form.formations(train_idx)
     bins_train = form.angle_bins(train_idx)
     t = time.perf_counter()
-    # Probabilities are not needed (the Perceiver decides by predict), so no calibration.
-    svm_options = {**SVM_GRID, "calibrate": False, "n_jobs": n_jobs, "random_state": seed}
+    # Probabilities are not needed (the Perceiver decides by predict), so no calibration; the
+    # support vectors are kept at float32 precision so that the models ship under 5 MB.
+    svm_options = {
+        **SVM_GRID,
+        "calibrate": False,
+        "round_support_vectors": True,
+        "n_jobs": n_jobs,
+        "random_state": seed,
+    }
     candidates = {}
     for encoding in ENCODINGS:
         _log(f"formation SVM ({encoding} encoding): grid search on {len(groups_train)} frames")
         candidates[encoding] = formation_classifier(
             features=PoseFeatures(encoding=encoding, orientation=orientation, ground=ground),
-            mirror="formation",
+            mirror="formation" if MIRRORED[encoding] else None,
             **svm_options,
         ).fit(groups_train, kinds_train)
     encoding = max(ENCODINGS, key=lambda e: (candidates[e].cv_score_, e == "paper"))
@@ -327,7 +337,7 @@ def train_and_evaluate(
     _log(f"angle SVM ({encoding} encoding + formation)")
     angle_clf = angle_classifier(
         features=PoseFeatures(encoding=encoding, orientation=orientation, ground=ground),
-        mirror="angle",
+        mirror="angle" if MIRRORED[encoding] else None,
         **svm_options,
     ).fit(with_formations(groups_train, kinds_train), bins_train)
     timings["angle_svm_s"] = time.perf_counter() - t
@@ -335,7 +345,7 @@ def train_and_evaluate(
     _log(f"joint SVM ({encoding} encoding)")
     joint_clf = joint_classifier(
         features=PoseFeatures(encoding=encoding, orientation=orientation, ground=ground),
-        mirror="joint",
+        mirror="joint" if MIRRORED[encoding] else None,
         **svm_options,
     ).fit(groups_train, [joint_label(k, b) for k, b in zip(kinds_train, bins_train, strict=True)])
     timings["joint_svm_s"] = time.perf_counter() - t
