@@ -784,7 +784,8 @@ def _estimate_ground(
     confident = score >= min_score
     use = usable & confident
     few = _add(use, axis=1) < 2
-    use = np.where(few[:, None], usable & (score > 0.0), use)
+    if _any(few, axis=None):
+        use = np.where(few[:, None], usable & (score > 0.0), use)
     t = (kp[:, :, 1] - 0.5 * height) / fx
     denom = t * cp + sp
     ratio = (t * sp - cp) / np.where(np.abs(denom) < 1e-6, 1e-6, denom)
@@ -1078,7 +1079,7 @@ class GroundRegressor(RegressorMixin, BaseEstimator):
         encoded = ground_encoding(kp, self._size(), self.camera, pose_encoding)
         out = _mlp_forward(self.scaler_, self.mlp_, encoded)
         xy = np.exp(out[:, 0:1]) * np.column_stack([np.cos(out[:, 1]), np.sin(out[:, 1])])
-        seen = _any(np.nan_to_num(kp[..., 2]) > 0.0, axis=1)
+        seen = _any(kp[..., 2] > 0.0, axis=1)  # a NaN score is not > 0 either
         return np.where(seen[:, None], xy, np.nan)
 
     def _size(self) -> tuple[int, int]:

@@ -99,9 +99,10 @@ def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     The same numbers as ``np.median`` of each row's masked values: the middle of the sorted
     values, the mean of the two middle ones for an even count."""
     ordered = np.sort(np.where(mask[..., None], values, np.inf), axis=1)  # masked go last
-    count = mask.sum(axis=1)
-    low = np.take_along_axis(ordered, np.maximum(count - 1, 0)[:, None, None] // 2, axis=1)[:, 0]
-    high = np.take_along_axis(ordered, (count // 2)[:, None, None], axis=1)[:, 0]
+    count = np.add.reduce(mask, axis=1)
+    rows = np.arange(len(values))
+    low = ordered[rows, np.maximum(count - 1, 0) // 2]
+    high = ordered[rows, count // 2]
     with np.errstate(invalid="ignore"):
         median = (low + high) / 2.0
     return np.where((count > 0)[:, None], median, np.nan)
