@@ -3,18 +3,25 @@
 ``fjoin train ppo`` trains a stable-baselines3 ``MlpPolicy`` and exports its *actor* (the
 layers that give the action mean, and the log standard deviation) as a policy file pair:
 
-* ``NAME.json``, the header: ``format`` (``"fjoin-ppo-mlp"``), ``version`` (1), ``obs_size``
-  (65, the layout of :mod:`fjoin_env.observation`), ``net_arch`` (hidden layer widths),
-  ``activation`` (``"tanh"`` or ``"relu"``), ``action`` (``low``/``high`` the mean is clipped
-  to; the env scales [-1, 1] to speeds itself), ``weights_sha256`` (of the ``.npz``) and
-  ``training`` (command, timesteps, wall time, measured figures).
-* ``NAME.npz``, the arrays, loaded with ``allow_pickle=False``: ``obs_scale`` (65 factors the
-  raw observation is multiplied by before the first layer, the same the training applied),
-  ``w0, b0, w1, b1, ...`` (``w`` of shape ``(out, in)`` as in ``torch.nn.Linear``; the last
-  pair is the action layer) and ``log_std`` (2).
+* ``NAME.json``, the header: ``format`` (``"fjoin-ppo-mlp"``), ``version`` (2; version 1
+  files, one raw frame, still load), ``obs_size`` (65, the layout of
+  :mod:`fjoin_env.observation`), ``frame_stack`` (how many of the latest observations the
+  network sees, oldest first), ``features`` (what the network makes of one observation, see
+  :func:`frame_features`), ``net_arch`` (hidden layer widths), ``activation`` (``"tanh"`` or
+  ``"relu"``), ``action`` (``low``/``high`` the mean is clipped to; the env scales [-1, 1]
+  to speeds itself), ``weights_sha256`` (of the ``.npz``) and ``training`` (command, wall
+  time, measured figures, the configuration).
+* ``NAME.npz``, the arrays, loaded with ``allow_pickle=False``: ``obs_scale`` (65 factors one
+  raw observation is multiplied by, the same the training applied), ``w0, b0, w1, b1, ...``
+  (``w`` of shape ``(out, in)`` as in ``torch.nn.Linear``; the last pair is the action
+  layer) and ``log_std`` (2).
 
 :func:`load_policy` checks the header, the checksum and every shape before it returns a
-:class:`NumpyMlpPolicy`, which has the ``predict`` signature all controllers share.
+:class:`NumpyMlpPolicy`, which has the ``predict`` signature all controllers share. A policy
+that sees several frames keeps them itself, in the ``state`` its ``predict`` returns (as a
+recurrent SB3 policy does), so callers such as ``fjoin evaluate`` need no frame-stacking
+wrapper: :func:`stack_frames` is the stacking of gymnasium's ``FrameStackObservation``
+(padding ``"reset"``) followed by ``FlattenObservation``, which training uses.
 """
 
 from __future__ import annotations
@@ -29,12 +36,15 @@ import numpy as np
 from fjoin_env import observation as O
 
 FORMAT = "fjoin-ppo-mlp"
-VERSION = 1
+VERSION = 2
+READABLE_VERSIONS = (1, 2)  # version 1: one raw frame, no "frame_stack" or "features" keys
 ACTIVATIONS = ("tanh", "relu")
+FEATURES = ("raw", "polar")
 ACTION_SIZE = 2
 POLICY_DIR = Path(__file__).resolve().parent / "policies"
 DEFAULT_POLICY = POLICY_DIR / "ppo_join.json"
 POSITION_SCALE = 0.25  # [1/m] positions enter the network in units of 4 m, so tanh units work
+N_POINTS = 2 + O.N_PEOPLE + O.N_OBSTACLES  # spot, centre, people, obstacle points
 
 
 class PolicyFileError(ValueError):
@@ -52,21 +62,101 @@ def observation_scale() -> np.ndarray:
     scale[O.SPOT] = POSITION_SCALE
     scale[O.CENTER] = POSITION_SCALE
     scale[O.RADIUS] = POSITION_SCALE
-    people = np.arange(O.PEOPLE.start, O.PEOPLE.stop).reshape(O.N_PEOPLE, O.PERSON_FIELDS)
-    scale[people[:, :2]] = POSITION_SCALE
-    obstacles = np.arange(O.OBSTACLES.start, O.OBSTACLES.stop).reshape(
-        O.N_OBSTACLES, O.OBSTACLE_FIELDS
-    )
-    scale[obstacles[:, :2]] = POSITION_SCALE
+    scale[_person_slots()[:, :2]] = POSITION_SCALE
+    scale[_obstacle_slots()[:, :2]] = POSITION_SCALE
     return scale
+
+
+def _person_slots() -> np.ndarray:
+    return np.arange(O.PEOPLE.start, O.PEOPLE.stop).reshape(O.N_PEOPLE, O.PERSON_FIELDS)
+
+
+def _obstacle_slots() -> np.ndarray:
+    return np.arange(O.OBSTACLES.start, O.OBSTACLES.stop).reshape(O.N_OBSTACLES, O.OBSTACLE_FIELDS)
+
+
+def frame_size(features: str) -> int:
+    """Network inputs per observation: 65 (``"raw"``) or 95 (``"polar"``)."""
+    _check_features(features)
+    return O.SIZE + (3 * N_POINTS if features == "polar" else 0)
+
+
+def frame_features(
+    observations: np.ndarray, features: str, obs_scale: np.ndarray | None = None
+) -> np.ndarray:
+    """What the network sees of raw observations ``(..., 65)``: ``(..., frame_size)``.
+
+    ``"raw"``: the observation times ``obs_scale`` (:func:`observation_scale` by default).
+    ``"polar"``: the same, then for the spot, the o-space centre, the 5 people and the 3
+    obstacle points their distance (times :data:`POSITION_SCALE`) and the cos and sin of
+    their bearing from the robot, zero where absent. The controller being imitated steers by
+    bearings and distances; handing them to the network spares it learning ``atan2``.
+    """
+    _check_features(features)
+    obs = np.asarray(observations, dtype=np.float64)
+    scale = observation_scale() if obs_scale is None else obs_scale
+    scaled = obs * scale
+    if features == "raw":
+        return scaled
+    slots = np.concatenate(
+        [
+            np.array([[0, 1], [4, 5]]),
+            _person_slots()[:, :2],
+            _obstacle_slots()[:, :2],
+        ]
+    )
+    present = np.concatenate(
+        [
+            obs[..., [O.SPOT_KNOWN, O.SPOT_KNOWN]],
+            obs[..., _person_slots()[:, 5]],
+            obs[..., _obstacle_slots()[:, 2]],
+        ],
+        axis=-1,
+    )
+    x, y = obs[..., slots[:, 0]], obs[..., slots[:, 1]]
+    distance = np.hypot(x, y)
+    safe = np.maximum(distance, 1e-6)
+    on = (present > 0.5) & (distance > 1e-6)
+    polar = np.stack(
+        [distance * POSITION_SCALE * on, x / safe * on, y / safe * on], axis=-1
+    ).reshape(*obs.shape[:-1], 3 * N_POINTS)
+    return np.concatenate([scaled, polar], axis=-1)
+
+
+def stack_frames(
+    history: np.ndarray | None,
+    observation: np.ndarray,
+    episode_start: np.ndarray | None,
+    frame_stack: int,
+) -> np.ndarray:
+    """The latest ``frame_stack`` observations, oldest first: ``(n, frame_stack, size)``.
+
+    ``history`` is the previous call's result (``None`` to start), ``observation`` a batch
+    ``(n, size)``. A new episode (``episode_start`` true, or no history yet) fills every frame
+    with its first observation, as ``FrameStackObservation(padding_type="reset")`` does.
+    Returns a new array; ``history`` is left as it was.
+    """
+    obs = np.asarray(observation, dtype=np.float64)
+    fresh = np.repeat(obs[:, None, :], frame_stack, axis=1)
+    if history is None or history.shape != fresh.shape:
+        return fresh
+    stacked = np.concatenate([history[:, 1:], obs[:, None, :]], axis=1)
+    if episode_start is not None:
+        start = np.asarray(episode_start, dtype=bool).reshape(-1)
+        if start.shape != (len(obs),):
+            raise ValueError(f"episode_start has {start.size} flags for {len(obs)} observations")
+        stacked[start] = fresh[start]
+    return stacked
 
 
 class NumpyMlpPolicy:
     """A PPO actor (MLP -> action mean) evaluated with numpy; SB3's ``predict`` signature.
 
     ``deterministic=True`` returns the clipped mean (what SB3's ``predict`` does); otherwise
-    it samples the Gaussian with the trained ``log_std`` from ``rng``. The policy keeps no
-    memory: ``state`` is returned as it came.
+    it samples the Gaussian with the trained ``log_std`` from ``rng``. With ``frame_stack``
+    1 the policy keeps no memory and ``state`` is returned as it came; with more, ``state``
+    is the ``(n, frame_stack, 65)`` history of :func:`stack_frames`: pass back what
+    ``predict`` returned, and ``episode_start`` (or ``state=None``) at a new episode.
     """
 
     def __init__(
@@ -79,9 +169,15 @@ class NumpyMlpPolicy:
         action_high: float = 1.0,
         header: dict[str, Any] | None = None,
         rng: np.random.Generator | None = None,
+        frame_stack: int = 1,
+        features: str = "raw",
     ) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {activation!r}; choose one of {ACTIVATIONS}")
+        _check_frame_stack(frame_stack)
+        _check_features(features)
+        self.frame_stack = frame_stack
+        self.features = features
         self.weights = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in weights]
         self.log_std = np.asarray(log_std, np.float64)
         self.obs_scale = np.asarray(obs_scale, np.float64)
@@ -90,15 +186,21 @@ class NumpyMlpPolicy:
         self.action_high = float(action_high)
         self.header = header or {}
         self.rng = rng if rng is not None else np.random.default_rng(0)
-        _check_shapes(self.weights, self.log_std, self.obs_scale)
+        _check_shapes(self.weights, self.log_std, self.obs_scale, frame_stack, features)
 
     @property
     def obs_size(self) -> int:
-        return int(self.weights[0][0].shape[1])
+        """Values in one observation (65)."""
+        return O.SIZE
 
-    def action_mean(self, observation: np.ndarray) -> np.ndarray:
-        """The unclipped action mean for a batch ``(n, 65)`` of raw observations."""
-        h = observation * self.obs_scale
+    def network_inputs(self, history: np.ndarray) -> np.ndarray:
+        """The first layer's inputs ``(n, frame_stack * frame_size)`` for raw stacked
+        observations ``(n, frame_stack, 65)``, oldest first."""
+        return frame_features(history, self.features, self.obs_scale).reshape(len(history), -1)
+
+    def action_mean(self, inputs: np.ndarray) -> np.ndarray:
+        """The unclipped action mean for a batch of :meth:`network_inputs`."""
+        h = inputs
         for w, b in self.weights[:-1]:
             h = h @ w.T + b
             h = np.tanh(h) if self.activation == "tanh" else np.maximum(h, 0.0)
@@ -120,28 +222,48 @@ class NumpyMlpPolicy:
             )
         if not np.all(np.isfinite(obs)):
             raise ValueError("observation contains NaN or infinite values")
-        action = self.action_mean(obs.reshape(-1, self.obs_size))
+        batch = obs.reshape(-1, self.obs_size)
+        if self.frame_stack == 1:
+            history = batch[:, None, :]
+        else:
+            previous = state if isinstance(state, np.ndarray) else None
+            state = history = stack_frames(previous, batch, episode_start, self.frame_stack)
+        action = self.action_mean(self.network_inputs(history))
         if not deterministic:
             action = action + np.exp(self.log_std) * self.rng.standard_normal(action.shape)
         action = np.clip(action, self.action_low, self.action_high).astype(np.float32)
         return (action[0] if obs.ndim == 1 else action), state
 
 
+def _check_frame_stack(frame_stack: Any) -> None:
+    if isinstance(frame_stack, bool) or not isinstance(frame_stack, int) or frame_stack < 1:
+        raise PolicyFileError(f"frame_stack must be a positive integer, got {frame_stack!r}")
+
+
+def _check_features(features: Any) -> None:
+    if features not in FEATURES:
+        raise PolicyFileError(f"unknown features {features!r}; known: {', '.join(FEATURES)}")
+
+
 def _check_shapes(
-    weights: list[tuple[np.ndarray, np.ndarray]], log_std: np.ndarray, obs_scale: np.ndarray
+    weights: list[tuple[np.ndarray, np.ndarray]],
+    log_std: np.ndarray,
+    obs_scale: np.ndarray,
+    frame_stack: int = 1,
+    features: str = "raw",
 ) -> None:
     if not weights:
         raise PolicyFileError("policy has no layers")
-    width = obs_scale.shape[0] if obs_scale.ndim == 1 else -1
-    if width != O.SIZE:
+    if obs_scale.shape != (O.SIZE,):
         raise PolicyFileError(
-            f"policy expects observations of {width} values, the env gives {O.SIZE}"
+            f"policy scales observations of {obs_scale.shape} values, the env gives {O.SIZE}"
         )
+    width = frame_stack * frame_size(features)
     for k, (w, b) in enumerate(weights):
         if w.ndim != 2 or w.shape[1] != width or b.shape != (w.shape[0],):
             raise PolicyFileError(
                 f"layer {k}: weight {w.shape} and bias {b.shape} do not follow an input of "
-                f"{width} values"
+                f"{width} values ({frame_stack} frame(s) of {features!r} features)"
             )
         if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
             raise PolicyFileError(f"layer {k} has NaN or infinite weights")
@@ -179,16 +301,22 @@ def load_policy(
         raise PolicyFileError(f"policy header {header_path} is not valid JSON: {err}") from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise PolicyFileError(f"{header_path} is not a {FORMAT!r} policy header")
-    if header.get("version") != VERSION:
+    if header.get("version") not in READABLE_VERSIONS:
         raise PolicyFileError(
             f"{header_path} has policy format version {header.get('version')!r}; this fjoin "
-            f"reads version {VERSION}"
+            f"reads versions {', '.join(map(str, READABLE_VERSIONS))}"
         )
     if header.get("obs_size") != O.SIZE:
         raise PolicyFileError(
             f"{header_path}: policy expects observations of {header.get('obs_size')} values, "
             f"the env gives {O.SIZE}"
         )
+    frame_stack, features = header.get("frame_stack", 1), header.get("features", "raw")
+    try:
+        _check_frame_stack(frame_stack)
+        _check_features(features)
+    except PolicyFileError as err:
+        raise PolicyFileError(f"{header_path}: {err}") from None
     raw = arrays_path.read_bytes()
     if hashlib.sha256(raw).hexdigest() != header.get("weights_sha256"):
         raise PolicyFileError(
@@ -218,6 +346,8 @@ def load_policy(
         action_high=float(action.get("high", 1.0)),
         header=header,
         rng=rng,
+        frame_stack=frame_stack,
+        features=features,
     )
 
 
@@ -228,13 +358,19 @@ def save_policy(
     obs_scale: np.ndarray,
     activation: str,
     training: dict[str, Any],
+    frame_stack: int = 1,
+    features: str = "raw",
 ) -> tuple[Path, Path]:
     """Write a policy pair; returns (header, arrays) paths. Float32 keeps it small."""
     header_path, arrays_path = _pair(Path(path))
+    _check_frame_stack(frame_stack)
+    _check_features(features)
     _check_shapes(
         [(np.asarray(w), np.asarray(b)) for w, b in weights],
         np.asarray(log_std),
         np.asarray(obs_scale),
+        frame_stack,
+        features,
     )
     arrays_path.parent.mkdir(parents=True, exist_ok=True)
     arrays = {"obs_scale": np.asarray(obs_scale, np.float32)}
@@ -247,6 +383,8 @@ def save_policy(
         "format": FORMAT,
         "version": VERSION,
         "obs_size": O.SIZE,
+        "frame_stack": int(frame_stack),
+        "features": features,
         "net_arch": [int(w.shape[0]) for w, _ in weights[:-1]],
         "activation": activation,
         "action": {

@@ -1,4 +1,5 @@
-"""PPO: the numpy policy format, its agreement with SB3, the shipped policy, and training."""
+"""PPO: the numpy policy format and its frame stacking, agreement with SB3, the imitation's
+pieces, the shipped policy, and training."""
 
 from __future__ import annotations
 
@@ -12,55 +13,72 @@ from controllers.ppo import (
     DEFAULT_POLICY,
     NumpyMlpPolicy,
     PolicyFileError,
+    frame_features,
+    frame_size,
     load_policy,
     observation_scale,
     save_policy,
+    stack_frames,
 )
 from fjoin_env import observation as O
 from train import ppo_train
 
 
 def tiny_config(**changes: object) -> dict:
+    """Oracle observations, one env in this process, a few episodes: seconds, not minutes."""
     config = ppo_train.load_config()
     config.update(
+        observation="oracle",
         total_timesteps=128,
         n_envs=1,
+        vec_env="dummy",
         net_arch=[16],
-        eval_episodes=0,
+        validate_every=64,
         checkpoint_every=64,
     )
     config["ppo"].update(n_steps=64, batch_size=32, n_epochs=1)
-    config["warm_start"].update(
-        episodes=2, epochs=1, dagger_rounds=1, dagger_episodes=1, dagger_epochs=1
-    )
+    config["demos"].update(episodes=2)
+    config["fit"].update(epochs=1)
+    config["dagger"].update(rounds=1, episodes=1, epochs=1)
+    config["validation"].update(episodes=1)
     config.update(changes)
     return config
 
 
-def random_weights(rng: np.random.Generator, arch: list[int]) -> list[tuple]:
-    sizes = [O.SIZE, *arch, 2]
+def random_weights(
+    rng: np.random.Generator, arch: list[int], frame_stack: int = 1, features: str = "raw"
+) -> list:
+    sizes = [frame_size(features) * frame_stack, *arch, 2]
     return [
         (rng.normal(0, 0.3, (o, i)).astype(np.float32), rng.normal(0, 0.1, o).astype(np.float32))
         for i, o in zip(sizes[:-1], sizes[1:])
     ]
 
 
-@pytest.fixture
-def policy_file(tmp_path):
+def save_random(path: Path, frame_stack: int = 1, features: str = "raw") -> Path:
     rng = np.random.default_rng(0)
-    header, arrays = save_policy(
-        tmp_path / "p.json",
-        random_weights(rng, [8]),
+    header, _ = save_policy(
+        path,
+        random_weights(rng, [8], frame_stack, features),
         np.full(2, -1.0),
         observation_scale(),
         "tanh",
         {"note": "test"},
+        frame_stack=frame_stack,
+        features=features,
     )
-    return header, arrays
+    return header
+
+
+@pytest.fixture
+def policy_file(tmp_path):
+    header = save_random(tmp_path / "p.json")
+    return header, header.with_suffix(".npz")
 
 
 def sample_observations(n: int, seed: int = 0) -> np.ndarray:
-    env = ppo_train.make_training_env(ppo_train.load_config(), scaled=False)
+    """Oracle observations along a random walk (what the perception wrapper also fills)."""
+    env = ppo_train.make_base_env(tiny_config())
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     out = [obs]
@@ -122,7 +140,14 @@ def test_corrupt_header(policy_file):
 
 @pytest.mark.parametrize(
     ("key", "value", "message"),
-    [("version", 99, "version 99"), ("obs_size", 64, "64 values")],
+    [
+        ("version", 99, "version 99"),
+        ("obs_size", 64, "64 values"),
+        ("frame_stack", 0, "frame_stack must be a positive integer"),
+        ("frame_stack", 3, "3 frame"),
+        ("features", "polar", "'polar' features"),
+        ("features", "pixels", "unknown features 'pixels'"),
+    ],
 )
 def test_header_that_does_not_fit(policy_file, key, value, message):
     header, _ = policy_file
@@ -131,6 +156,18 @@ def test_header_that_does_not_fit(policy_file, key, value, message):
     header.write_text(json.dumps(data))
     with pytest.raises(PolicyFileError, match=message):
         load_policy(header)
+
+
+def test_version_1_files_still_load(policy_file):
+    header, _ = policy_file
+    data = json.loads(header.read_text())
+    data["version"] = 1
+    del data["frame_stack"], data["features"]  # version 1 had one raw frame
+    header.write_text(json.dumps(data))
+    policy = load_policy(header)
+    assert policy.frame_stack == 1
+    action, state = policy.predict(np.zeros(O.SIZE, dtype=np.float32), deterministic=True)
+    assert action.shape == (2,) and state is None
 
 
 def test_corrupt_or_replaced_arrays(policy_file):
@@ -150,6 +187,8 @@ def test_arrays_of_the_wrong_size_are_refused(tmp_path):
         NumpyMlpPolicy(weights, np.zeros(2), observation_scale())
     with pytest.raises(PolicyFileError, match="65"):
         save_policy(tmp_path / "p.npz", weights, np.zeros(2), np.ones(60), "tanh", {})
+    with pytest.raises(PolicyFileError, match="2 frame"):
+        NumpyMlpPolicy(random_weights(rng, [8]), np.zeros(2), observation_scale(), frame_stack=2)
 
 
 def test_npz_holds_no_pickles(policy_file):
@@ -158,71 +197,196 @@ def test_npz_holds_no_pickles(policy_file):
         assert all(data[k].dtype != object for k in data.files)
 
 
+# -- frame stacking --------------------------------------------------------------------------
+def test_stack_frames_is_gymnasium_frame_stacking():
+    """Same vectors as FrameStackObservation(padding "reset") + FlattenObservation, across a
+    reset, so the policy sees in `fjoin evaluate` what it was trained on."""
+    from gymnasium.wrappers import FlattenObservation, FrameStackObservation
+
+    config = tiny_config()
+    stacked_env = FlattenObservation(FrameStackObservation(ppo_train.make_base_env(config), 3))
+    env = ppo_train.make_base_env(config)
+    rng = np.random.default_rng(0)
+    history = None
+    for seed in (4, 5):
+        expected, _ = stacked_env.reset(seed=seed)
+        obs, _ = env.reset(seed=seed)
+        start = np.ones(1, dtype=bool)
+        for _ in range(6):
+            history = stack_frames(history, obs[None], start, 3)
+            np.testing.assert_array_equal(history.reshape(-1), expected)
+            action = rng.uniform(-1, 1, 2).astype(np.float32)
+            expected, *_ = stacked_env.step(action)
+            obs, *_ = env.step(action)
+            start = np.zeros(1, dtype=bool)
+
+
+def test_polar_features_give_distance_and_bearing():
+    obs = np.zeros(O.SIZE)
+    obs[[0, 1, 4, 5, O.SPOT_KNOWN]] = [3.0, 4.0, 0.0, -2.0, 1.0]
+    person = O.PEOPLE.start + O.PERSON_FIELDS  # the second person slot
+    obs[person : person + O.PERSON_FIELDS] = [-1.0, 0.0, 1.0, 0.0, 0.0, 1.0]
+    got = frame_features(obs[None], "polar")[0]
+    assert got.shape == (frame_size("polar"),) == (95,)
+    np.testing.assert_allclose(got[: O.SIZE], obs * observation_scale())
+    polar = got[O.SIZE :].reshape(-1, 3)
+    np.testing.assert_allclose(polar[0], [1.25, 0.6, 0.8])  # spot: 5 m at atan2(4, 3)
+    np.testing.assert_allclose(polar[1], [0.5, 0.0, -1.0])  # centre: 2 m to the right
+    np.testing.assert_allclose(polar[2], 0.0)  # first person slot: absent
+    np.testing.assert_allclose(polar[3], [0.25, -1.0, 0.0])  # a person 1 m behind
+    assert np.all(polar[4:] == 0.0)
+    np.testing.assert_array_equal(frame_features(obs[None], "raw")[0], got[: O.SIZE])
+    with pytest.raises(PolicyFileError, match="unknown features"):
+        frame_features(obs, "pixels")
+
+
+def test_stacking_policy_keeps_its_history_in_the_state(tmp_path):
+    policy = load_policy(save_random(tmp_path / "p.json", frame_stack=3, features="polar"))
+    assert policy.frame_stack == 3 and policy.obs_size == O.SIZE
+    obs = sample_observations(4)
+    _, state = policy.predict(obs[0], deterministic=True)
+    assert state.shape == (1, 3, O.SIZE)
+    np.testing.assert_array_equal(state[0], np.repeat(obs[:1], 3, axis=0))
+    for t in (1, 2, 3):
+        action, state = policy.predict(obs[t], state, np.zeros(1, bool), deterministic=True)
+    np.testing.assert_array_equal(state[0], obs[1:4])
+    expected = policy.action_mean(frame_features(obs[1:4], "polar").reshape(1, -1))[0]
+    np.testing.assert_allclose(action, np.clip(expected, -1, 1), atol=1e-6)
+    # A new episode forgets the old one: the same as starting with no state.
+    fresh, _ = policy.predict(obs[0], None, deterministic=True)
+    again, state = policy.predict(obs[0], state, np.ones(1, bool), deterministic=True)
+    np.testing.assert_array_equal(fresh, again)
+    with pytest.raises(ValueError, match="episode_start"):
+        policy.predict(obs[:2], np.repeat(state, 2, axis=0), np.ones(3, bool))
+
+
 # -- agreement with SB3 ----------------------------------------------------------------------
 @pytest.mark.parametrize("activation", ["tanh", "relu"])
-def test_numpy_inference_equals_sb3(activation):
+@pytest.mark.parametrize(("frame_stack", "features"), [(1, "raw"), (3, "polar")])
+def test_numpy_inference_equals_sb3(activation, frame_stack, features):
     pytest.importorskip("stable_baselines3")
     import torch
-    from stable_baselines3 import PPO
 
     torch.manual_seed(0)
-    config = tiny_config(activation=activation)
-    env = ppo_train.make_training_env(config)
-    act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[activation]
-    model = PPO(
-        "MlpPolicy",
-        env,
-        seed=0,
-        device="cpu",
-        n_steps=64,
-        batch_size=32,
-        policy_kwargs={"net_arch": {"pi": [16, 8], "vf": [16]}, "activation_fn": act},
+    config = tiny_config(
+        activation=activation, frame_stack=frame_stack, features=features, net_arch=[16, 8]
     )
+    policy = ppo_train.make_policy(config)
     # Perturb the weights so biases and the action layer are not their near-zero init.
     with torch.no_grad():
-        for p in model.policy.parameters():
+        for p in policy.parameters():
             p.add_(0.3 * torch.randn_like(p))
     raw = sample_observations(40)
-    expected, _ = model.predict(raw * observation_scale(), deterministic=True)
-    ours, _ = ppo_train.numpy_policy(model.policy, activation).predict(raw, deterministic=True)
-    np.testing.assert_allclose(ours, expected, atol=1e-5)
+    ours = ppo_train.numpy_policy(policy, config)
+    state, got = None, []
+    for obs in raw:
+        action, state = ours.predict(obs, state, np.zeros(1, bool), deterministic=True)
+        got.append(action)
+    history = stack_frames(None, raw[:1], None, frame_stack)
+    inputs = []
+    for obs in raw:
+        history = stack_frames(history, obs[None], None, frame_stack)
+        inputs.append(frame_features(history[0], features).reshape(-1))
+    expected, _ = policy.predict(np.array(inputs, dtype=np.float32), deterministic=True)
+    np.testing.assert_allclose(np.array(got), expected, atol=1e-5)
 
 
-# -- the observation noise -------------------------------------------------------------------
-def test_perception_noise_is_seeded_and_stays_in_the_space():
-    config = ppo_train.load_config()
-    config["noise"]["level"] = [1.0, 1.0]
-    runs = []
-    for _ in range(2):
-        env = ppo_train.make_training_env(config, scaled=False)
-        obs, _ = env.reset(seed=3)
-        seen = [obs]
-        for _ in range(30):
-            obs, *_ = env.step(np.array([0.5, 0.2], dtype=np.float32))
-            seen.append(obs)
-        runs.append(np.array(seen))
-    np.testing.assert_array_equal(runs[0], runs[1])
-    assert all(env.observation_space.contains(o) for o in runs[0])
-    truth = env.unwrapped.oracle_vector()
-    assert not np.allclose(runs[0][-1], truth)
-
-
-def test_unseen_group_reads_zero():
-    config = ppo_train.load_config()
-    config["noise"].update(level=[1.0, 1.0], unseen_at_start=1.0, unseen_steps=[5, 5])
-    env = ppo_train.make_training_env(config, scaled=False)
+@pytest.mark.parametrize("features", ["raw", "polar"])
+def test_training_env_matches_the_policy_space(features):
+    config = tiny_config(frame_stack=2, features=features)
+    env = ppo_train.make_training_env(config)
+    space = ppo_train.training_observation_space(config)
     obs, _ = env.reset(seed=0)
-    assert np.all(obs[: O.VELOCITY.start] == 0.0)
-    for _ in range(5):
-        obs, *_ = env.step(np.zeros(2, dtype=np.float32))
-    assert obs[O.SPOT_KNOWN] == 1.0
+    assert env.observation_space.shape == space.shape == (2 * frame_size(features),)
+    np.testing.assert_allclose(env.observation_space.low, space.low)
+    np.testing.assert_allclose(env.observation_space.high, space.high)
+    assert env.observation_space.contains(obs)
+    raw = ppo_train.make_base_env(config).reset(seed=0)[0]
+    np.testing.assert_allclose(obs, np.tile(frame_features(raw, features), 2), rtol=1e-6)
 
 
-def test_config_rejects_unknown_keys(tmp_path):
+# -- the imitation's pieces ------------------------------------------------------------------
+def test_demonstration_history_stays_inside_each_episode():
+    data = ppo_train.Demonstrations(gamma=0.5)
+    for length in (2, 4):
+        data.add(
+            [
+                {
+                    "observations": np.arange(length, dtype=np.float32)[:, None] * np.ones(O.SIZE),
+                    "actions": np.zeros((length, 2), np.float32),
+                    "rewards": np.ones(length, np.float32),
+                }
+            ]
+        )
+    arrays = data.arrays(frame_stack=3)
+    assert len(data) == 6
+    np.testing.assert_array_equal(
+        arrays["history"],
+        [[0, 0, 0], [0, 0, 1], [2, 2, 2], [2, 2, 3], [2, 3, 4], [3, 4, 5]],
+    )
+    np.testing.assert_allclose(arrays["returns"], [1.5, 1.0, 1.875, 1.75, 1.5, 1.0])
+
+
+def test_teacher_is_the_scripted_controller_until_it_arrives():
+    from controllers.scripted import ScriptedJoinController
+
+    teacher, controller = ppo_train.Teacher(arrive_radius=0.1), ScriptedJoinController()
+    env = ppo_train.make_base_env(tiny_config())
+    obs, _ = env.reset(seed=10_001)
+    ours = theirs = None
+    for _ in range(20):  # far from the spot: the controller's own actions
+        a, ours = teacher.predict(obs, ours, np.zeros(1, bool))
+        b, theirs = controller.predict(obs, theirs, np.zeros(1, bool))
+        np.testing.assert_array_equal(a, b)
+        obs, *_ = env.step(a)
+    near = np.zeros(O.SIZE, dtype=np.float32)
+    near[[0, 1, O.SPOT_KNOWN]] = [0.06, -0.03, 1.0]
+    near[2], near[3] = np.cos(0.3), np.sin(0.3)  # the centre is 0.3 rad to the left
+    action, _ = teacher.predict(near)
+    assert action[0] == 0.0 and action[1] > 0.3
+    near[2], near[3] = 1.0, 0.0  # facing the centre: stand still
+    np.testing.assert_array_equal(teacher.predict(near)[0], [0.0, 0.0])
+
+
+def test_expert_labels_every_step_whoever_drives():
+    config = tiny_config()
+    env = ppo_train.make_base_env(config)
+    expert = ppo_train.Teacher(config["teacher"]["arrive_radius"])
+    demo = ppo_train.run_episode(env, expert, ppo_train.EpisodeJob(seed=10_003))
+    assert demo["success"] and not demo["collision"]
+    # Undisturbed, the expert's labels are what it executed: replaying them gives the same run.
+    obs, _ = env.reset(seed=10_003)
+    for t, action in enumerate(demo["actions"]):
+        np.testing.assert_array_equal(obs, demo["observations"][t])
+        obs, *_ = env.step(action)
+    # A student drives: the labels are still the expert's, on the student's states.
+    student = NumpyMlpPolicy(
+        random_weights(np.random.default_rng(3), [8]), np.zeros(2), observation_scale()
+    )
+    driven = ppo_train.run_episode(env, expert, ppo_train.EpisodeJob(10_003, student))
+    state, start = None, np.ones(1, bool)
+    for obs, label in zip(driven["observations"], driven["actions"]):
+        action, state = expert.predict(obs, state, start, True)
+        np.testing.assert_array_equal(action, label)
+        start = np.zeros(1, bool)
+    assert len(driven["rewards"]) == len(driven["actions"]) >= 1
+
+
+def test_config_rejects_unknown_keys_and_bad_values(tmp_path):
     path = tmp_path / "c.json"
     path.write_text(json.dumps({"ppo": {"n_step": 10}}))
     with pytest.raises(KeyError, match="ppo.n_step"):
         ppo_train.load_config(path)
+    with pytest.raises(ValueError, match="observation"):
+        ppo_train.check_config(tiny_config(observation="camera"))
+    with pytest.raises(ValueError, match="frame_stack"):
+        ppo_train.check_config(tiny_config(frame_stack=0))
+
+
+def test_shipped_config_keeps_clear_of_evaluation_seeds():
+    config = ppo_train.load_config()
+    assert config["observation"] == "perception"
+    assert config["seed"] >= 200 and config["validation"]["seed"] >= 200
 
 
 def test_cli_knows_train_ppo():
@@ -241,13 +405,32 @@ class RandomPolicy:
         return self.rng.uniform(-1, 1, 2).astype(np.float32), state
 
 
-def test_shipped_policy_is_small_and_beats_random():
+def joining_runs(controller, controller_name: str, seeds: range) -> list[dict]:
+    from fjoin_env.formations import FORMATIONS
+    from train.evaluate import make_env, run_episode
+
+    envs = {}
+    out = []
+    for k, seed in enumerate(seeds):
+        formation = FORMATIONS[k % len(FORMATIONS)]
+        env = envs.setdefault(formation, make_env(controller_name, formation))
+        out.append(run_episode(env, controller, seed)["info"])
+    return out
+
+
+def test_shipped_policy_is_small_and_stacks_frames():
     policy = load_policy()
     assert DEFAULT_POLICY.stat().st_size + DEFAULT_POLICY.with_suffix(".npz").stat().st_size < 1e6
-    ours = ppo_train.evaluate_oracle(policy, 6, seed=500)
-    rand = ppo_train.evaluate_oracle(RandomPolicy(0), 6, seed=500)
-    assert ours["success_rate"] >= 0.5 > rand["success_rate"]
-    assert ours["mean_return"] > rand["mean_return"]
+    assert policy.header["training"]["observation"] == "perception"
+    assert policy.frame_stack == policy.header["frame_stack"] >= 1
+
+
+@pytest.mark.slow
+def test_shipped_policy_beats_random_on_perception():
+    """A few seeded episodes of `fjoin evaluate --controller ppo` (seeds it never trained on)."""
+    ours = joining_runs(load_policy(), "ppo", range(900, 904))
+    rand = joining_runs(RandomPolicy(0), "ppo", range(900, 904))
+    assert sum(i["success"] for i in ours) >= 3 > sum(i["success"] for i in rand)
 
 
 # -- training --------------------------------------------------------------------------------
@@ -256,15 +439,18 @@ def test_training_smoke_run(tmp_path):
     pytest.importorskip("stable_baselines3")
     report = ppo_train.train(tiny_config(), tmp_path, show_progress=False)
     assert report["ppo"]["timesteps"] >= 128
-    assert report["warm_start"]["samples"] > 0
+    assert report["imitation"]["samples"] > 0
+    assert report["chosen"]["stage"] in {v["stage"] for v in report["validation"]} | {"ppo 64"}
     assert (tmp_path / "progress.csv").is_file()
     assert list(tmp_path.glob("events.out.tfevents.*"))
     assert list((tmp_path / "checkpoints").glob("ppo_*_steps.zip"))
     policy = load_policy(tmp_path / "ppo_join.json")
-    assert policy.header["net_arch"] == [16]
+    assert policy.header["net_arch"] == [16] and policy.frame_stack == 4
+    assert policy.features == "polar"
     assert policy.header["training"]["ppo"]["timesteps"] == report["ppo"]["timesteps"]
     action, _ = policy.predict(np.zeros(O.SIZE, dtype=np.float32), deterministic=True)
     assert action.shape == (2,)
+    json.dumps(report, allow_nan=False)  # the --json report is strict JSON
 
 
 @pytest.mark.slow
@@ -274,9 +460,14 @@ def test_train_command_end_to_end(tmp_path, capsys):
     config.write_text(
         json.dumps(
             {
+                "observation": "oracle",
+                "vec_env": "dummy",
+                "frame_stack": 2,
                 "net_arch": [16],
-                "eval_episodes": 0,
-                "warm_start": {"episodes": 0},
+                "demos": {"episodes": 1},
+                "fit": {"epochs": 1},
+                "dagger": {"rounds": 0},
+                "validation": {"episodes": 0},
                 "ppo": {"n_steps": 64, "batch_size": 32, "n_epochs": 1},
             }
         )
@@ -290,7 +481,7 @@ def test_train_command_end_to_end(tmp_path, capsys):
             "--n-envs",
             "1",
             "--seed",
-            "3",
+            "10003",
             "--out",
             str(tmp_path / "run"),
             "--json",
@@ -298,7 +489,8 @@ def test_train_command_end_to_end(tmp_path, capsys):
     )
     assert code == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["seed"] == 3 and report["n_envs"] == 1 and "warm_start" not in report
+    assert report["seed"] == 10003 and report["n_envs"] == 1 and report["frame_stack"] == 2
+    assert report["training_episode_seeds"] == [10003, 10003]
     assert (tmp_path / "run" / "ppo_join.npz").is_file()
 
 
@@ -308,7 +500,8 @@ def test_loading_and_running_the_policy_needs_no_torch():
 
     code = (
         "import sys, numpy as np; from controllers.ppo import load_policy; import train.ppo_train;"
-        "load_policy().predict(np.zeros(65, dtype=np.float32), deterministic=True);"
+        "p = load_policy(); a, s = p.predict(np.zeros(65, dtype=np.float32), deterministic=True);"
+        "p.predict(np.zeros(65, dtype=np.float32), s, np.zeros(1, bool), deterministic=True);"
         "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules"
     )
     root = str(Path(__file__).resolve().parents[1])

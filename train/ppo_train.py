@@ -1,22 +1,35 @@
-"""``fjoin train ppo``: train a stable-baselines3 PPO joining policy and export it for numpy.
+"""``fjoin train ppo``: train a stable-baselines3 PPO joining policy on perception, export it.
 
-The policy learns on ``fjoin/Join-v0``'s 65-float vector observation (``observation="oracle"``)
-seen through :class:`PerceptionNoise`, which corrupts it the way perception does (positions
-that get worse with distance and wander, people missed, a wrong formation, a group not yet
-seen or briefly lost, confidence below 1), so the policy transfers to
-:class:`perception.wrapper.PerceptionObservation`, which is far too slow (~100 steps/s) to
-train on.
+The policy is an SB3 ``MlpPolicy`` on the 65-float vector of :mod:`fjoin_env.observation`
+as :class:`perception.wrapper.PerceptionObservation` fills it from the ego camera (config
+``observation: "perception"``; ``"oracle"`` trains on ground truth instead). The network
+sees the last ``frame_stack`` observations (gymnasium's ``FrameStackObservation``), because
+the controller it learns from keeps memory (which way round it goes, whether it has
+arrived), each as :func:`controllers.ppo.frame_features` (``features``: the scaled vector,
+plus the distance and bearing of what it locates). Every stage is configured in
+``train/configs/ppo.json``:
 
-Training has two stages, both configured in ``train/configs/ppo.json``:
+1. **Demonstrations.** The :class:`Teacher` (the scripted controller, its last centimetres
+   simplified) drives on the very observation the policy will see, with bursts of noise on
+   the executed actions so the data hold recoveries; its own (undisturbed) actions are the
+   labels the actor regresses onto.
+2. **DAgger.** For ``dagger.rounds`` rounds the network drives (the teacher's action is
+   taken instead with a probability that shrinks round by round), the teacher labels every
+   state the network visits (it runs alongside on the same observations, so its memory
+   follows the network's path), and the network is refitted on everything so far. These
+   episodes are fresh seeds, so each round's success rate measures the network of the round
+   before honestly.
+3. **PPO** (vectorized seeded envs, a tqdm bar on stderr, CSV and TensorBoard logs and
+   checkpoints in ``--out``) from there on the env's own named rewards (weights in
+   ``env_config.rewards``), after the critic is fitted to the demonstrations' returns, with
+   a small learning rate, a KL limit and small action noise, so it refines the imitation
+   rather than unlearning it.
 
-1. **Warm start** (behaviour cloning): the scripted controller drives on ground truth, with
-   bursts of noise on the executed actions so the data holds recoveries, while the network
-   sees the noisy observation; the actor regresses onto the controller's actions and the
-   critic onto the discounted returns. Learning to stop precisely on a spot facing the centre
-   from the sparse success reward alone takes far longer than the 15 minutes allowed.
-2. **PPO** (``MlpPolicy``, vectorized seeded envs) from there, on the env's own named rewards
-   (weights in ``env_config.rewards``), with a tqdm bar on stderr, CSV and TensorBoard logs
-   and checkpoints in ``--out``.
+Perception steps cost milliseconds (ego render and perceiver), so episodes run in
+``n_envs`` worker processes (each with its own env, built once). The network after DAgger
+and every PPO evaluation point are scored on the same ``validation`` episodes; the best is
+exported. Seeds: training episodes are numbered from ``seed``, validation episodes from
+``validation.seed``; both stay clear of ``fjoin evaluate``'s seeds 0..199.
 
 The result is written as ``OUT/ppo_join.json`` + ``OUT/ppo_join.npz`` (the format of
 :mod:`controllers.ppo`); copy both into ``controllers/policies/`` to ship it. torch and SB3 are
@@ -29,9 +42,13 @@ import argparse
 import copy
 import json
 import math
+import multiprocessing
+import os
+import resource
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +59,8 @@ from fjoin_env import observation as O
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "ppo.json"
 EPISODE_STEPS = 600  # the registration's time limit
-PERTURB_STEPS = (3, 10)  # length of a burst of action noise in the warm start, steps
+PERTURB_STEPS = (3, 10)  # length of a burst of action noise in the demonstrations, steps
+OBSERVATIONS = ("perception", "oracle")
 
 
 # -- configuration ---------------------------------------------------------------------------
@@ -78,127 +96,64 @@ def _merge(base: dict[str, Any], override: dict[str, Any], where: str) -> dict[s
     return out
 
 
-# -- wrappers --------------------------------------------------------------------------------
-class PerceptionNoise(gym.ObservationWrapper):
-    """Corrupts the oracle vector the way perception's estimates are wrong.
+def check_config(config: dict[str, Any]) -> None:
+    """Raise a ``ValueError`` naming the first setting that cannot work."""
+    from controllers.ppo import ACTIVATIONS, FEATURES
 
-    * Spot and o-space centre: an AR(1) error (``position_correlation`` per step) whose
-      stationary std is ``position_std + position_std_per_m * distance``; the spot's heading
-      gets ``heading_std`` and the radius ``radius_std``.
-    * The group: unseen for the first ``unseen_steps`` of an episode with probability
-      ``unseen_at_start``, lost for ``lost_steps`` with probability ``lose_sight_per_step``
-      (slots 0-23 then read zero, as perception reports them); a wrong formation one-hot
-      with probability ``formation_wrong``; a confidence drawn from ``confidence`` per episode.
-    * People: each slot missed with probability ``people_drop`` per step, position noise
-      growing with distance, body-yaw noise, the member flag flipped with ``member_flip``.
-    * Obstacle points: dropped with ``obstacle_drop`` per step, ``obstacle_std`` of noise.
+    if config["observation"] not in OBSERVATIONS:
+        raise ValueError(
+            f"config observation must be one of {OBSERVATIONS}, got {config['observation']!r}"
+        )
+    if config["features"] not in FEATURES:
+        raise ValueError(f"config features must be one of {FEATURES}, got {config['features']!r}")
+    if config["activation"] not in ACTIVATIONS:
+        raise ValueError(
+            f"config activation must be one of {ACTIVATIONS}, got {config['activation']!r}"
+        )
+    if config["vec_env"] not in ("dummy", "subproc"):
+        raise ValueError(f"config vec_env must be 'dummy' or 'subproc', got {config['vec_env']!r}")
+    for key in ("n_envs", "frame_stack"):
+        if int(config[key]) < 1:
+            raise ValueError(f"config {key} must be at least 1, got {config[key]}")
+    for name, widths in architecture(config).items():
+        if not widths or min(widths) < 1:
+            raise ValueError(f"config net_arch {name} must list positive widths, got {widths}")
+    share = config["dagger"]["expert_share"]
+    if not (0.0 <= float(share[0]) <= 1.0 and 0.0 <= float(share[1]) <= 1.0):
+        raise ValueError(f"config dagger.expert_share must lie in [0, 1], got {share}")
 
-    Each episode draws a level from ``level`` ([min, max]) that multiplies every std and
-    probability (and pulls the confidence toward 1): a policy trained on one noise level only
-    fails on cleaner observations than it was trained on.
-    """
 
-    def __init__(self, env: gym.Env, noise: dict[str, Any]) -> None:
+# -- envs ------------------------------------------------------------------------------------
+def features_space(features: str, max_range: float) -> gym.spaces.Box:
+    """The space of :func:`controllers.ppo.frame_features` of one observation."""
+    from controllers.ppo import N_POINTS, POSITION_SCALE, observation_scale
+
+    space = O.vector_space(max_range)
+    low = [space.low * observation_scale()]
+    high = [space.high * observation_scale()]
+    if features == "polar":
+        far = math.sqrt(2.0) * max_range * POSITION_SCALE
+        low.append(np.tile([0.0, -1.0, -1.0], N_POINTS))
+        high.append(np.tile([far, 1.0, 1.0], N_POINTS))
+    return gym.spaces.Box(
+        np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32)
+    )
+
+
+class PolicyFeatures(gym.ObservationWrapper):
+    """The raw 65-float vector as the network sees it, :func:`controllers.ppo.frame_features`
+    (the numpy policy computes the same itself, so it takes raw observations)."""
+
+    def __init__(self, env: gym.Env, features: str) -> None:
         super().__init__(env)
-        self.noise = {k: v for k, v in noise.items() if k != "enabled"}
-        self.rng = np.random.default_rng(0)
-        self._new_episode()
-
-    def _new_episode(self) -> None:
-        n, rng = self.noise, self.rng
-        # One noise level per episode, from clean (0) to the full magnitudes (1), so the
-        # policy works on ground truth as on perception's worse estimates.
-        self.level = float(rng.uniform(*n["level"]))
-        self.spot_error = np.zeros(2)
-        self.center_error = np.zeros(2)
-        self.unseen = (
-            int(rng.integers(n["unseen_steps"][0], n["unseen_steps"][1] + 1))
-            if rng.random() < n["unseen_at_start"] * self.level
-            else 0
-        )
-        self.confidence = 1.0 - self.level * (1.0 - float(rng.uniform(*n["confidence"])))
-        n_kinds = O.FORMATION.stop - O.FORMATION.start
-        self.wrong_formation = (
-            int(rng.integers(n_kinds)) if rng.random() < n["formation_wrong"] * self.level else None
-        )
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        obs, info = self.env.reset(seed=seed, options=options)
-        # Own generator, seeded from the env's, so the same seed gives the same noise.
-        self.rng = np.random.default_rng(self.env.unwrapped.np_random.integers(2**63))
-        self._new_episode()
-        return self.observation(obs), info
-
-    def _ar(self, error: np.ndarray, std: float) -> np.ndarray:
-        rho = self.noise["position_correlation"]
-        scale = math.sqrt(1.0 - rho * rho) * std * self.level
-        return rho * error + scale * self.rng.standard_normal(2)
+        self.features = features
+        max_range = float(env.observation_space.high[O.SPOT.start])
+        self.observation_space = features_space(features, max_range)
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        n, rng, level = self.noise, self.rng, self.level
-        obs = np.array(observation, dtype=np.float64)
-        if self.unseen == 0 and rng.random() < n["lose_sight_per_step"] * level:
-            self.unseen = int(rng.integers(n["lost_steps"][0], n["lost_steps"][1] + 1))
-        if self.unseen > 0:
-            self.unseen -= 1
-            obs[: O.VELOCITY.start] = 0.0
-        elif obs[O.SPOT_KNOWN] > 0.5:
-            d = float(np.hypot(obs[0], obs[1]))
-            std = n["position_std"] + n["position_std_per_m"] * d
-            self.spot_error = self._ar(self.spot_error, std)
-            dc = float(np.hypot(obs[4], obs[5]))
-            self.center_error = self._ar(
-                self.center_error, n["position_std"] + n["position_std_per_m"] * dc
-            )
-            obs[O.SPOT] += self.spot_error
-            obs[O.CENTER] += self.center_error
-            heading = math.atan2(obs[3], obs[2]) + level * n["heading_std"] * rng.standard_normal()
-            obs[2], obs[3] = math.cos(heading), math.sin(heading)
-            obs[O.RADIUS] = max(
-                0.0, obs[O.RADIUS] + level * n["radius_std"] * rng.standard_normal()
-            )
-            obs[O.CONFIDENCE] = self.confidence
-            if self.wrong_formation is not None:
-                obs[O.FORMATION] = 0.0
-                obs[O.FORMATION.start + self.wrong_formation] = 1.0
-        people = obs[O.PEOPLE].reshape(O.N_PEOPLE, O.PERSON_FIELDS)
-        present = people[:, 5] > 0.5
-        d = np.hypot(people[:, 0], people[:, 1])
-        std = level * (n["people_std"] + n["people_std_per_m"] * d)
-        people[:, :2] += std[:, None] * rng.standard_normal((O.N_PEOPLE, 2))
-        yaw = np.arctan2(people[:, 3], people[:, 2]) + level * n[
-            "people_yaw_std"
-        ] * rng.standard_normal(O.N_PEOPLE)
-        people[:, 2], people[:, 3] = np.cos(yaw), np.sin(yaw)
-        flip = rng.random(O.N_PEOPLE) < n["member_flip"] * level
-        people[flip, 4] = 1.0 - people[flip, 4]
-        people[~present | (rng.random(O.N_PEOPLE) < n["people_drop"] * level)] = 0.0
-        obs[O.PEOPLE] = people.ravel()
-        points = obs[O.OBSTACLES].reshape(O.N_OBSTACLES, O.OBSTACLE_FIELDS)
-        present = points[:, 2] > 0.5
-        points[:, :2] += level * n["obstacle_std"] * rng.standard_normal((O.N_OBSTACLES, 2))
-        points[~present | (rng.random(O.N_OBSTACLES) < n["obstacle_drop"] * level)] = 0.0
-        obs[O.OBSTACLES] = points.ravel()
-        space = self.observation_space
-        return np.clip(obs, space.low, space.high).astype(np.float32)
+        from controllers.ppo import frame_features
 
-
-class ScaleObservation(gym.ObservationWrapper):
-    """Multiplies the vector by :func:`controllers.ppo.observation_scale` (the numpy policy
-    applies the same factors itself, so it takes raw observations)."""
-
-    def __init__(self, env: gym.Env) -> None:
-        from controllers.ppo import observation_scale
-
-        super().__init__(env)
-        self.scale = observation_scale()
-        space = env.observation_space
-        self.observation_space = gym.spaces.Box(
-            space.low * self.scale, space.high * self.scale, dtype=np.float32
-        )
-
-    def observation(self, observation: np.ndarray) -> np.ndarray:
-        return (observation * self.scale).astype(np.float32)
+        return frame_features(observation, self.features).astype(np.float32)
 
 
 class SuccessFlag(gym.Wrapper):
@@ -207,157 +162,386 @@ class SuccessFlag(gym.Wrapper):
     def step(self, action: Any):
         obs, reward, terminated, truncated, info = self.env.step(action)
         info["is_success"] = bool(info["success"])
+        info.pop("ego_frame", None)  # an image, too big to send between processes each step
         return obs, reward, terminated, truncated, info
 
 
-def make_training_env(config: dict[str, Any], scaled: bool = True) -> gym.Env:
-    """``fjoin/Join-v0`` (oracle vector) + the perception noise + the scaling, as trained on."""
-    import fjoin_env  # noqa: F401  (registers fjoin/Join-v0)
+def make_base_env(config: dict[str, Any]) -> gym.Env:
+    """The env the policy drives, raw 65-float observations: perception in the loop (or the
+    oracle vector), with the registration's time limit, as ``fjoin evaluate`` runs it."""
+    from gymnasium.wrappers import TimeLimit
 
-    env = gym.make("fjoin/Join-v0", config=config.get("env_config") or None)
-    env = SuccessFlag(env)
-    if config["noise"].get("enabled", True):
-        env = PerceptionNoise(env, config["noise"])
-    return ScaleObservation(env) if scaled else env
+    from fjoin_env.env import JoinEnv
+
+    env_config = config.get("env_config") or None
+    if config["observation"] == "perception":
+        from perception.wrapper import PerceptionObservation
+
+        env: gym.Env = PerceptionObservation(JoinEnv(None, "ego", env_config))
+    else:
+        env = JoinEnv(None, "oracle", env_config)
+    return TimeLimit(SuccessFlag(env), EPISODE_STEPS)
 
 
-# -- warm start ------------------------------------------------------------------------------
-def collect_demonstrations(
-    config: dict[str, Any],
-    rng: np.random.Generator,
-    episodes: int,
-    student: Callable[[np.ndarray], np.ndarray] | None = None,
-    show_progress: bool = True,
-) -> dict[str, np.ndarray]:
-    """Scaled noisy observations, the scripted controller's actions on the truth, and the
-    discounted returns, over ``episodes`` episodes.
+def make_training_env(config: dict[str, Any]) -> gym.Env:
+    """What PPO learns on: the base env's observations as network features, the last
+    ``frame_stack`` of them stacked oldest first and flattened (what
+    :class:`controllers.ppo.NumpyMlpPolicy` does by itself)."""
+    from gymnasium.wrappers import FlattenObservation, FrameStackObservation
 
-    Without ``student`` the scripted controller drives (with bursts of action noise); with
-    it, the student (scaled observation -> action) drives and the controller only labels
-    the states the student visits (DAgger), which teaches recoveries from its own mistakes.
+    env: gym.Env = PolicyFeatures(make_base_env(config), config["features"])
+    if int(config["frame_stack"]) > 1:
+        env = FlattenObservation(FrameStackObservation(env, int(config["frame_stack"])))
+    return env
+
+
+# -- episodes with the scripted controller as expert -----------------------------------------
+@dataclass
+class EpisodeJob:
+    """One episode to run: who drives, and how the executed actions are disturbed."""
+
+    seed: int
+    student: Any = None  # a NumpyMlpPolicy that drives, or None: the expert drives
+    expert_share: float = 0.0  # per step, the expert's action is executed instead
+    action_noise: float = 0.0  # std of the noise added to the executed action during a burst
+    perturb_per_step: float = 0.0  # probability that a burst starts
+
+
+def run_episode(env: gym.Env, expert: Any, job: EpisodeJob) -> dict[str, Any]:
+    """Run one episode; the expert labels every observation, whoever drives.
+
+    Returns the raw observations ``(T, 65)``, the expert's actions ``(T, 2)``, the rewards
+    ``(T,)`` and the episode's outcome.
     """
-    from tqdm import tqdm
-
-    from controllers.scripted import ScriptedJoinController
-
-    warm = config["warm_start"]
-    gamma = float(config["ppo"]["gamma"])
-    env = make_training_env(config)
-    base = env.unwrapped
-    from controllers.ppo import observation_scale
-
-    scale = observation_scale()
-    # Two teachers: one on the truth for where to go, one on what the network sees for what
-    # to do while the group is out of sight (search: turn toward where it was last seen).
-    # Labelling unseen steps with the truth-teacher would teach the network to drive blind.
-    teacher, searcher = ScriptedJoinController(), ScriptedJoinController()
-    observations, actions, returns = [], [], []
-    successes = 0
-    for _ in tqdm(
-        range(episodes),
-        desc="warm start: " + ("dagger" if student else "demos"),
-        file=sys.stderr,
-        disable=not show_progress,
-    ):
-        obs, _ = env.reset(seed=int(rng.integers(2**31)))
-        state, seen_state, rewards, perturb, done = None, None, [], 0, False
-        while not done:
-            action, state = teacher.predict(base.oracle_vector(), state)
-            search, seen_state = searcher.predict(obs / scale, seen_state)
-            if obs[O.SPOT_KNOWN] < 0.5:
-                action = search
-            observations.append(obs)
-            actions.append(action)
-            if perturb == 0 and rng.random() < warm["perturb_per_step"]:
-                perturb = int(rng.integers(PERTURB_STEPS[0], PERTURB_STEPS[1] + 1))
-            executed = action if student is None else student(obs)
-            if perturb > 0 and student is None:
-                perturb -= 1
-                executed = np.clip(
-                    action + warm["action_noise"] * rng.standard_normal(2), -1.0, 1.0
-                ).astype(np.float32)
-            obs, reward, terminated, truncated, info = env.step(executed)
-            rewards.append(reward)
-            done = terminated or truncated
-        successes += int(info["success"])
-        g, episode_returns = 0.0, []
-        for r in reversed(rewards):
-            g = r + gamma * g
-            episode_returns.append(g)
-        returns.extend(reversed(episode_returns))
-    env.close()
+    started = time.process_time()
+    rng = np.random.default_rng([job.seed, 7])  # the episode's own disturbances
+    obs, _ = env.reset(seed=job.seed)
+    start = np.ones(1, dtype=bool)
+    expert_state = student_state = None
+    observations, labels, rewards = [], [], []
+    perturb, done, info = 0, False, {}
+    while not done:
+        label, expert_state = expert.predict(obs, expert_state, start, True)
+        executed = label
+        if job.student is not None:
+            own, student_state = job.student.predict(obs, student_state, start, True)
+            if job.expert_share <= 0.0 or rng.random() >= job.expert_share:
+                executed = own
+        if perturb == 0 and job.perturb_per_step > 0 and rng.random() < job.perturb_per_step:
+            perturb = int(rng.integers(PERTURB_STEPS[0], PERTURB_STEPS[1] + 1))
+        if perturb > 0:
+            perturb -= 1
+            executed = executed + job.action_noise * rng.standard_normal(2)
+        observations.append(obs)
+        labels.append(label)
+        obs, reward, terminated, truncated, info = env.step(
+            np.clip(executed, -1.0, 1.0).astype(np.float32)
+        )
+        rewards.append(reward)
+        start = np.zeros(1, dtype=bool)
+        done = terminated or truncated
     return {
+        "seed": job.seed,
         "observations": np.asarray(observations, np.float32),
-        "actions": np.asarray(actions, np.float32),
-        "returns": np.asarray(returns, np.float32),
-        "success_rate": np.float64(successes / max(1, episodes)),
+        "actions": np.asarray(labels, np.float32),
+        "rewards": np.asarray(rewards, np.float32),
+        "success": bool(info["success"]),
+        "collision": bool(info["collision"]),
+        "ospace_intrusion": bool(info["ospace_intrusion_steps"] > 0),
+        "final_position_error": float(info["final_position_error"]),
+        "heading_error_deg": float(info["heading_error_deg"]),
+        "cpu_s": time.process_time() - started,
     }
+
+
+class Teacher:
+    """The scripted controller as DAgger's expert, its last centimetres made learnable.
+
+    The controller drives onto its spot to within 5 cm; so close, the bearing to the spot
+    swings with every centimetre of perception's estimate and its turn commands flip from
+    full left to full right, which no network can follow. Within ``arrive_radius`` of the
+    spot (well inside the 0.25 m that counts as joined) the teacher therefore only turns to
+    face the o-space centre, as the controller itself does once it has arrived, and then
+    stands still. Everywhere else its actions are the controller's own.
+    """
+
+    def __init__(self, arrive_radius: float) -> None:
+        from controllers.scripted import ScriptedJoinController
+
+        self.controller = ScriptedJoinController()
+        self.arrive_radius = float(arrive_radius)
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        from controllers.scripted import ALIGNED
+
+        action, state = self.controller.predict(observation, state, episode_start, deterministic)
+        obs = np.asarray(observation, dtype=np.float64)
+        if obs[O.SPOT_KNOWN] > 0.5 and math.hypot(obs[0], obs[1]) < self.arrive_radius:
+            heading = math.atan2(obs[3], obs[2])
+            c = self.controller
+            turn = max(-1.0, min(1.0, c.turn_gain * heading / c.max_turn_rate))
+            action = np.array([0.0, turn if abs(heading) >= ALIGNED else 0.0], np.float32)
+        return action, state
+
+
+_WORKER: dict[str, Any] = {}  # the env and expert of this process (a pool worker or the main)
+
+
+def _init_worker(config: dict[str, Any]) -> None:
+    import cv2
+    from threadpoolctl import threadpool_limits
+
+    cv2.setNumThreads(1)  # one core per worker: OpenCV's threads only slow small frames down
+    _WORKER["threads"] = threadpool_limits(1)
+    _WORKER["env"] = make_base_env(config)
+    _WORKER["expert"] = Teacher(config["teacher"]["arrive_radius"])
+
+
+def _work(job: EpisodeJob) -> dict[str, Any]:
+    return run_episode(_WORKER["env"], _WORKER["expert"], job)
+
+
+class EpisodeRunner:
+    """Runs :class:`EpisodeJob` s in ``workers`` processes (each builds its env once), or in
+    this process with one worker. Results come back in the jobs' order, so a run is the same
+    whatever the number of workers."""
+
+    def __init__(self, config: dict[str, Any], workers: int) -> None:
+        self.pool = None
+        if workers > 1:
+            # spawn: the workers start clean, whatever threads torch has in this process.
+            context = multiprocessing.get_context("spawn")
+            self.pool = context.Pool(workers, _init_worker, (config,))
+        else:
+            _init_worker(config)
+
+    def run(
+        self, jobs: list[EpisodeJob], desc: str, show_progress: bool = True
+    ) -> list[dict[str, Any]]:
+        from tqdm import tqdm
+
+        results: Iterable[dict[str, Any]] = (
+            self.pool.imap(_work, jobs) if self.pool is not None else map(_work, jobs)
+        )
+        return list(
+            tqdm(results, total=len(jobs), desc=desc, file=sys.stderr, disable=not show_progress)
+        )
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.close()
+            self.pool.join()
+            self.pool = None
+        else:
+            env = _WORKER.pop("env", None)
+            if env is not None:
+                env.close()
+
+
+def outcome(episodes: list[dict[str, Any]]) -> dict[str, float]:
+    """Success, collision and o-space intrusion rates and median errors of episodes."""
+    n = max(1, len(episodes))
+    success = [e for e in episodes if e["success"]]
+    report = {
+        "episodes": len(episodes),
+        "success_rate": sum(e["success"] for e in episodes) / n,
+        "collision_rate": sum(e["collision"] for e in episodes) / n,
+        "ospace_intrusion_rate": sum(e["ospace_intrusion"] for e in episodes) / n,
+        "mean_return": float(np.mean([e["rewards"].sum() for e in episodes])) if episodes else 0,
+    }
+    for key in ("final_position_error", "heading_error_deg"):
+        values = [e[key] for e in success if math.isfinite(e[key])]
+        # None, not NaN, when nothing succeeded: the report must stay valid JSON.
+        report[f"{key}_median_success"] = float(np.median(values)) if values else None
+    report["worker_cpu_s"] = float(sum(e["cpu_s"] for e in episodes))
+    return report
+
+
+# -- the demonstrations ----------------------------------------------------------------------
+class Demonstrations:
+    """Episodes of (observation, expert action, discounted return), to fit on with the
+    ``frame_stack`` latest observations of every step."""
+
+    def __init__(self, gamma: float) -> None:
+        self.gamma = gamma
+        self.observations: list[np.ndarray] = []
+        self.actions: list[np.ndarray] = []
+        self.returns: list[np.ndarray] = []
+
+    def add(self, episodes: list[dict[str, Any]]) -> None:
+        for e in episodes:
+            g, out = 0.0, np.empty(len(e["rewards"]), np.float32)
+            for t in range(len(out) - 1, -1, -1):
+                g = float(e["rewards"][t]) + self.gamma * g
+                out[t] = g
+            self.observations.append(e["observations"])
+            self.actions.append(e["actions"])
+            self.returns.append(out)
+
+    def __len__(self) -> int:
+        return sum(len(a) for a in self.actions)
+
+    def arrays(self, frame_stack: int) -> dict[str, np.ndarray]:
+        """Concatenated arrays and ``history`` ``(N, frame_stack)``: the rows of the
+        observations each step stacks, oldest first, padded with its episode's first row."""
+        lengths = [len(a) for a in self.actions]
+        starts = np.repeat(np.cumsum([0, *lengths[:-1]]), lengths)
+        rows = np.arange(len(starts))
+        lags = np.arange(frame_stack - 1, -1, -1)
+        history = np.maximum(rows[:, None] - lags[None, :], starts[:, None])
+        return {
+            "observations": np.concatenate(self.observations),
+            "actions": np.concatenate(self.actions),
+            "returns": np.concatenate(self.returns),
+            "history": history,
+        }
 
 
 def fit_demonstrations(
     policy: Any,
-    data: dict[str, np.ndarray],
+    data: Demonstrations,
     config: dict[str, Any],
     rng: np.random.Generator,
     epochs: int,
 ) -> dict[str, float]:
-    """Regress the actor's mean onto the demonstrations and the critic onto the returns."""
+    """Regress the actor's mean onto the expert's actions (``epochs`` passes)."""
     import torch
 
-    warm = config["warm_start"]
-    obs = torch.as_tensor(data["observations"])
-    act = torch.as_tensor(data["actions"])
-    ret = torch.as_tensor(data["returns"]).unsqueeze(1)
-    params = [p for name, p in policy.named_parameters() if name != "log_std"]
-    optimiser = torch.optim.Adam(params, lr=float(warm["learning_rate"]))
-    batch = int(warm["batch_size"])
-    n = len(obs)
-    actor_loss = critic_loss = float("nan")
+    from controllers.ppo import frame_features
+
+    fit = config["fit"]
+    k = int(config["frame_stack"])
+    arrays = data.arrays(k)
+    obs = torch.as_tensor(
+        frame_features(arrays["observations"], config["features"]).astype(np.float32)
+    )
+    history = torch.as_tensor(arrays["history"])
+    act = torch.as_tensor(arrays["actions"])
+    params = [
+        *policy.mlp_extractor.policy_net.parameters(),
+        *policy.action_net.parameters(),
+    ]
+    optimiser = torch.optim.Adam(params, lr=float(fit["learning_rate"]))
+    batch = int(fit["batch_size"])
+    brake_weight = float(fit["brake_weight"])
+    n = len(act)
+    steps = max(1, epochs * math.ceil(n / batch))
+    # Cosine decay to a tenth: late steps polish rather than jump between minima.
+    schedule = torch.optim.lr_scheduler.LambdaLR(
+        optimiser, lambda s: 0.1 + 0.45 * (1.0 + math.cos(math.pi * min(1.0, s / steps)))
+    )
+    loss_sum = float("nan")
     for _ in range(epochs):
         order = torch.as_tensor(rng.permutation(n))
+        loss_sum = 0.0
         for start in range(0, n, batch):
             idx = order[start : start + batch]
-            latent_pi = policy.mlp_extractor.forward_actor(policy.pi_features_extractor(obs[idx]))
-            latent_vf = policy.mlp_extractor.forward_critic(policy.vf_features_extractor(obs[idx]))
-            a_loss = torch.nn.functional.mse_loss(policy.action_net(latent_pi), act[idx])
-            v_loss = torch.nn.functional.mse_loss(policy.value_net(latent_vf), ret[idx])
-            loss = a_loss + float(warm["value_weight"]) * v_loss
+            x = obs[history[idx]].reshape(len(idx), -1)
+            latent_pi = policy.mlp_extractor.forward_actor(policy.pi_features_extractor(x))
+            error = policy.action_net(latent_pi) - act[idx]
+            # Driving on where the expert brakes is how imitations collide: forward commands
+            # above the expert's cost 1 + brake_weight times as much as those below.
+            weight = torch.ones_like(error)
+            weight[:, 0] += brake_weight * (error[:, 0] > 0)
+            loss = (weight * error * error).mean()
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
-            actor_loss, critic_loss = float(a_loss.detach()), float(v_loss.detach())
-    return {"samples": n, "actor_mse": actor_loss, "critic_mse": critic_loss}
+            schedule.step()
+            loss_sum += float(loss.detach()) * len(idx)
+    return {"samples": n, "actor_loss": loss_sum / n}
 
 
-def warm_start(
-    policy: Any, config: dict[str, Any], rng: np.random.Generator, show_progress: bool = True
-) -> dict[str, Any]:
-    """Behaviour cloning of the scripted controller, then ``dagger_rounds`` rounds of DAgger;
-    finally the actions' log std is set to ``log_std_init`` for PPO."""
+def fit_critic(
+    policy: Any,
+    data: Demonstrations,
+    config: dict[str, Any],
+    rng: np.random.Generator,
+    epochs: int,
+) -> dict[str, float]:
+    """Regress the critic onto the demonstrations' discounted returns, so PPO starts with
+    advantages that mean something instead of a random baseline."""
     import torch
 
-    warm = config["warm_start"]
-    data = collect_demonstrations(config, rng, int(warm["episodes"]), None, show_progress)
-    report: dict[str, Any] = {"teacher_success_rate": float(data.pop("success_rate"))}
-    report.update(fit_demonstrations(policy, data, config, rng, int(warm["epochs"])))
-    report["dagger_student_success_rate"] = []
+    from controllers.ppo import frame_features
 
-    def student(obs: np.ndarray) -> np.ndarray:
-        return policy.predict(obs, deterministic=True)[0]
+    fit = config["fit"]
+    arrays = data.arrays(int(config["frame_stack"]))
+    obs = torch.as_tensor(
+        frame_features(arrays["observations"], config["features"]).astype(np.float32)
+    )
+    history = torch.as_tensor(arrays["history"])
+    ret = torch.as_tensor(arrays["returns"]).unsqueeze(1)
+    params = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
+    optimiser = torch.optim.Adam(params, lr=float(fit["learning_rate"]))
+    batch, n = int(fit["batch_size"]), len(ret)
+    loss_sum = float("nan")
+    for _ in range(epochs):
+        order = torch.as_tensor(rng.permutation(n))
+        loss_sum = 0.0
+        for start in range(0, n, batch):
+            idx = order[start : start + batch]
+            x = obs[history[idx]].reshape(len(idx), -1)
+            latent = policy.mlp_extractor.forward_critic(policy.vf_features_extractor(x))
+            loss = torch.nn.functional.mse_loss(policy.value_net(latent), ret[idx])
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            loss_sum += float(loss.detach()) * len(idx)
+    return {"samples": n, "critic_mse": loss_sum / n}
 
-    for _ in range(int(warm["dagger_rounds"])):
-        new = collect_demonstrations(
-            config, rng, int(warm["dagger_episodes"]), student, show_progress
-        )
-        report["dagger_student_success_rate"].append(float(new.pop("success_rate")))
-        data = {k: np.concatenate([data[k], new[k]]) for k in data}
-        report.update(fit_demonstrations(policy, data, config, rng, int(warm["dagger_epochs"])))
-    with torch.no_grad():
-        policy.log_std.fill_(float(config["log_std_init"]))
-    return report
+
+def make_policy(config: dict[str, Any]) -> Any:
+    """A fresh SB3 ``ActorCriticPolicy`` (what ``PPO("MlpPolicy")`` builds) for the stacked,
+    scaled observation."""
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    return ActorCriticPolicy(
+        training_observation_space(config),
+        gym.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
+        lambda _: float(config["ppo"]["learning_rate"]),
+        **policy_kwargs(config),
+    )
 
 
-# -- export and evaluation -------------------------------------------------------------------
+def policy_kwargs(config: dict[str, Any]) -> dict[str, Any]:
+    import torch
+
+    return {
+        "net_arch": architecture(config),
+        "activation_fn": {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[config["activation"]],
+        "log_std_init": float(config["log_std_init"]),
+    }
+
+
+def architecture(config: dict[str, Any]) -> dict[str, list[int]]:
+    """Hidden widths of the actor (``pi``) and the critic (``vf``): config ``net_arch`` is
+    one list for both or, as in SB3, a dict of the two."""
+    arch = config["net_arch"]
+    if isinstance(arch, dict):
+        if set(arch) != {"pi", "vf"}:
+            raise ValueError(f"config net_arch as a dict takes keys pi and vf, got {sorted(arch)}")
+        return {k: [int(w) for w in arch[k]] for k in ("pi", "vf")}
+    return {"pi": [int(w) for w in arch], "vf": [int(w) for w in arch]}
+
+
+def training_observation_space(config: dict[str, Any]) -> gym.spaces.Box:
+    """The space of :func:`make_training_env`'s observations, without building the env."""
+    from fjoin_env.config import default_config, merge_config
+
+    k = int(config["frame_stack"])
+    env_config = merge_config(default_config(), config.get("env_config") or {})
+    one = features_space(config["features"], float(env_config["observation"]["max_range"]))
+    return gym.spaces.Box(np.tile(one.low, k), np.tile(one.high, k), dtype=np.float32)
+
+
+# -- export ----------------------------------------------------------------------------------
 def actor_weights(policy: Any) -> list[tuple[np.ndarray, np.ndarray]]:
     """The actor's Linear layers (hidden ones, then the action layer) as numpy arrays."""
     import torch
@@ -370,177 +554,268 @@ def actor_weights(policy: Any) -> list[tuple[np.ndarray, np.ndarray]]:
     ]
 
 
-def numpy_policy(policy: Any, activation: str) -> Any:
+def numpy_policy(policy: Any, config: dict[str, Any]) -> Any:
+    """The torch actor as the shipped numpy policy (same weights, same stacking)."""
     from controllers.ppo import NumpyMlpPolicy, observation_scale
 
     return NumpyMlpPolicy(
         actor_weights(policy),
         policy.log_std.detach().cpu().numpy(),
         observation_scale(),
-        activation=activation,
+        activation=config["activation"],
+        frame_stack=int(config["frame_stack"]),
+        features=config["features"],
     )
 
 
-def evaluate_oracle(
-    controller: Any, episodes: int, seed: int, env_config: dict[str, Any] | None = None
-) -> dict[str, float]:
-    """Seeded deterministic episodes on the clean oracle vector, formations in turn."""
-    from gymnasium.wrappers import TimeLimit
+# -- training --------------------------------------------------------------------------------
+class Trainer:
+    """The three stages over one :class:`EpisodeRunner`, keeping the best policy seen."""
 
-    from fjoin_env.env import JoinEnv
-    from fjoin_env.formations import FORMATIONS
+    def __init__(self, config: dict[str, Any], out: Path, show_progress: bool) -> None:
+        self.config = config
+        self.out = out
+        self.show = show_progress
+        self.seed = int(config["seed"])
+        self.next_seed = self.seed  # training episodes take seeds from here on, one each
+        self.rng = np.random.default_rng(self.seed)
+        workers = int(config["n_envs"]) if config["vec_env"] == "subproc" else 1
+        self.runner = EpisodeRunner(config, workers)
+        validation = config["validation"]
+        self.validation_seeds = [
+            int(validation["seed"]) + k for k in range(int(validation["episodes"]))
+        ]
+        self.best: dict[str, Any] | None = None
+        self.logger: Any = None
+        self.data = Demonstrations(float(config["ppo"]["gamma"]))
 
-    def config_for(formation: str) -> dict[str, Any]:
-        config = copy.deepcopy(env_config or {})
-        config["scene"] = {**config.get("scene", {}), "formations": [formation]}
-        return config
+    def seeds(self, n: int) -> list[int]:
+        out = list(range(self.next_seed, self.next_seed + n))
+        self.next_seed += n
+        return out
 
-    envs = {f: TimeLimit(JoinEnv(None, "oracle", config_for(f)), EPISODE_STEPS) for f in FORMATIONS}
-    success = collision = intrusion = 0
-    total = []
-    for k in range(episodes):
-        env = envs[FORMATIONS[k % len(FORMATIONS)]]
-        obs, _ = env.reset(seed=seed + k)
-        state, start, done, ret = None, np.ones(1, dtype=bool), False, 0.0
-        while not done:
-            action, state = controller.predict(
-                obs, state=state, episode_start=start, deterministic=True
-            )
-            start = np.zeros(1, dtype=bool)
-            obs, reward, terminated, truncated, info = env.step(action)
-            ret += reward
-            done = terminated or truncated
-        success += int(info["success"])
-        collision += int(info["collision"])
-        intrusion += int(info["ospace_intrusion_steps"] > 0)
-        total.append(ret)
-    return {
-        "episodes": episodes,
-        "success_rate": success / episodes,
-        "collision_rate": collision / episodes,
-        "ospace_intrusion_rate": intrusion / episodes,
-        "mean_return": float(np.mean(total)),
-    }
+    def validate(self, policy: Any, label: str) -> dict[str, float]:
+        """Score ``policy`` on the validation episodes; keep it if it is the best so far."""
+        student = numpy_policy(policy, self.config)
+        jobs = [EpisodeJob(s, student, expert_share=0.0) for s in self.validation_seeds]
+        if not jobs:
+            return {}
+        report = outcome(self.runner.run(jobs, f"validate {label}", self.show))
+        report["stage"] = label
+        # Joining matters most; among equals, fewer collisions.
+        score = (report["success_rate"], -report["collision_rate"])
+        if self.best is None or score > self.best["score"]:
+            self.best = {
+                "score": score,
+                "stage": label,
+                "report": report,
+                "state_dict": copy.deepcopy(policy.state_dict()),
+            }
+        self._log({f"validation/{k}": v for k, v in report.items() if k != "stage"})
+        print(f"validation {label}: {json.dumps(report)}", file=sys.stderr)
+        return report
 
+    def _log(self, values: dict[str, Any]) -> None:
+        if self.logger is None:
+            return
+        for key, value in values.items():
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                self.logger.record(key, value)
+        self.logger.dump(step=self.next_seed - self.seed)
 
-# -- PPO -------------------------------------------------------------------------------------
-def _progress_callback(total: int, show: bool) -> Any:
-    from stable_baselines3.common.callbacks import BaseCallback
-    from tqdm import tqdm
-
-    class TqdmCallback(BaseCallback):
-        """A tqdm bar of environment steps on stderr (SB3's own bar needs ``rich``)."""
-
-        def _on_training_start(self) -> None:
-            self.bar = tqdm(total=total, desc="ppo", unit="step", file=sys.stderr, disable=not show)
-
-        def _on_step(self) -> bool:
-            self.bar.update(self.training_env.num_envs)
-            return True
-
-        def _on_training_end(self) -> None:
-            self.bar.close()
-
-    return TqdmCallback()
-
-
-def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict[str, Any]:
-    """Run both stages; write logs, checkpoints and the policy pair into ``out``."""
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
-
-    from controllers.ppo import ACTIVATIONS, observation_scale, save_policy
-
-    started = time.perf_counter()
-    torch.set_num_threads(1)
-    seed = int(config["seed"])
-    torch.manual_seed(seed)
-    rng = np.random.default_rng(seed)
-    activation = config["activation"]
-    if activation not in ACTIVATIONS:
-        raise ValueError(f"config activation must be one of {ACTIVATIONS}, got {activation!r}")
-    n_envs = int(config["n_envs"])
-    if n_envs < 1:
-        raise ValueError(f"config n_envs must be at least 1, got {n_envs}")
-    vec_cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}.get(config["vec_env"])
-    if vec_cls is None:
-        raise ValueError(f"config vec_env must be 'dummy' or 'subproc', got {config['vec_env']!r}")
-    out.mkdir(parents=True, exist_ok=True)
-    vec_env = make_vec_env(
-        make_training_env,
-        n_envs=n_envs,
-        seed=seed,
-        vec_env_cls=vec_cls,
-        env_kwargs={"config": config},
-    )
-    arch = [int(w) for w in config["net_arch"]]
-    model = PPO(
-        "MlpPolicy",
-        vec_env,
-        seed=seed,
-        device="cpu",
-        verbose=0,
-        policy_kwargs={
-            "net_arch": {"pi": arch, "vf": arch},
-            "activation_fn": {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[activation],
-            "log_std_init": float(config["log_std_init"]),
-        },
-        **config["ppo"],
-    )
-    model.set_logger(configure(str(out), ["csv", "tensorboard"]))
-    report: dict[str, Any] = {"seed": seed, "n_envs": n_envs, "net_arch": arch}
-    eval_episodes = int(config["eval_episodes"])
-    if int(config["warm_start"]["episodes"]) > 0:
+    def imitate(self, policy: Any) -> dict[str, Any]:
+        """Stages 1 and 2: demonstrations, then DAgger rounds."""
+        demos, dagger, fit = self.config["demos"], self.config["dagger"], self.config["fit"]
+        data = self.data
+        report: dict[str, Any] = {}
         t0 = time.perf_counter()
-        fit = warm_start(model.policy, config, rng, show_progress)
-        fit["wall_time_s"] = time.perf_counter() - t0
-        if eval_episodes:
-            fit["eval_oracle"] = evaluate_oracle(
-                numpy_policy(model.policy, activation),
-                eval_episodes,
-                10_000,
-                config.get("env_config"),
+        jobs = [
+            EpisodeJob(
+                s,
+                None,
+                action_noise=float(demos["action_noise"]),
+                perturb_per_step=float(demos["perturb_per_step"]),
             )
-        report["warm_start"] = fit
-        print(f"warm start: {json.dumps(fit)}", file=sys.stderr)
-    total = int(config["total_timesteps"])
-    t0 = time.perf_counter()
-    if total > 0:
+            for s in self.seeds(int(demos["episodes"]))
+        ]
+        if jobs:
+            episodes = self.runner.run(jobs, "demonstrations", self.show)
+            data.add(episodes)
+            report["demonstrations"] = outcome(episodes)  # the expert, disturbed
+            report["demonstrations"]["wall_time_s"] = time.perf_counter() - t0
+            self._log({f"demos/{k}": v for k, v in report["demonstrations"].items()})
+            t1 = time.perf_counter()
+            report["fit"] = [fit_demonstrations(policy, data, self.config, self.rng, fit["epochs"])]
+            report["fit"][-1]["wall_time_s"] = time.perf_counter() - t1
+        rounds = int(dagger["rounds"])
+        first, last = (float(v) for v in dagger["expert_share"])
+        report["dagger"] = []
+        for r in range(rounds):
+            t1 = time.perf_counter()
+            share = first if rounds == 1 else first + (last - first) * r / (rounds - 1)
+            student = numpy_policy(policy, self.config)
+            jobs = [
+                EpisodeJob(s, student, expert_share=share)
+                for s in self.seeds(int(dagger["episodes"]))
+            ]
+            episodes = self.runner.run(jobs, f"dagger {r + 1}/{rounds}", self.show)
+            data.add(episodes)
+            stats = outcome(episodes)
+            stats.update(expert_share=share, rollout_wall_time_s=time.perf_counter() - t1)
+            t2 = time.perf_counter()
+            stats.update(fit_demonstrations(policy, data, self.config, self.rng, dagger["epochs"]))
+            stats["fit_wall_time_s"] = time.perf_counter() - t2
+            report["dagger"].append(stats)
+            self._log({f"dagger/{k}": v for k, v in stats.items()})
+            print(f"dagger round {r + 1}: {json.dumps(stats)}", file=sys.stderr)
+        report["samples"] = len(data)
+        report["wall_time_s"] = time.perf_counter() - t0
+        return report
+
+    def reinforce(self, policy: Any) -> dict[str, Any]:
+        """Stage 3: PPO from the imitation, validated every ``validate_every`` steps."""
+        import torch
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.callbacks import (
+            BaseCallback,
+            CallbackList,
+            CheckpointCallback,
+        )
+        from stable_baselines3.common.env_util import make_vec_env
+        from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+        config, trainer = self.config, self
+        total = int(config["total_timesteps"])
+        n_envs = int(config["n_envs"])
+        t0 = time.perf_counter()
+        vec_env = make_vec_env(
+            make_training_env,
+            n_envs=n_envs,
+            seed=self.seed + 1_000_000,  # then each env's own stream: no evaluation seed
+            vec_env_cls={"dummy": DummyVecEnv, "subproc": SubprocVecEnv}[config["vec_env"]],
+            vec_env_kwargs={"start_method": "spawn"} if config["vec_env"] == "subproc" else None,
+            env_kwargs={"config": config},
+        )
+        model = PPO(
+            "MlpPolicy",
+            vec_env,
+            seed=self.seed,
+            device="cpu",
+            verbose=0,
+            policy_kwargs=policy_kwargs(config),
+            **config["ppo"],
+        )
+        model.policy.load_state_dict(policy.state_dict())
+        with torch.no_grad():
+            model.policy.log_std.fill_(float(config["log_std_init"]))
+        critic = {}
+        if len(self.data):
+            t1 = time.perf_counter()
+            critic = fit_critic(
+                model.policy, self.data, config, self.rng, int(config["fit"]["critic_epochs"])
+            )
+            critic["wall_time_s"] = time.perf_counter() - t1
+        model.set_logger(self.logger)
+        every = max(1, int(config["validate_every"]) // n_envs) if config["validate_every"] else 0
+
+        class Progress(BaseCallback):
+            """A tqdm bar of environment steps on stderr (SB3's own bar needs ``rich``), and
+            a validation every ``validate_every`` steps."""
+
+            def _on_training_start(self) -> None:
+                from tqdm import tqdm
+
+                self.bar = tqdm(
+                    total=total, desc="ppo", unit="step", file=sys.stderr, disable=not trainer.show
+                )
+
+            def _on_step(self) -> bool:
+                self.bar.update(self.training_env.num_envs)
+                if every and self.n_calls % every == 0:
+                    trainer.validate(self.model.policy, f"ppo {self.num_timesteps}")
+                return True
+
+            def _on_training_end(self) -> None:
+                self.bar.close()
+
         callbacks = CallbackList(
             [
-                _progress_callback(total, show_progress),
+                Progress(),
                 CheckpointCallback(
                     save_freq=max(1, int(config["checkpoint_every"]) // n_envs),
-                    save_path=str(out / "checkpoints"),
+                    save_path=str(self.out / "checkpoints"),
                     name_prefix="ppo",
                 ),
             ]
         )
         model.learn(total_timesteps=total, callback=callbacks, progress_bar=False)
-    vec_env.close()
-    report["ppo"] = {"timesteps": int(model.num_timesteps), "wall_time_s": time.perf_counter() - t0}
-    if eval_episodes:
-        report["eval_oracle"] = evaluate_oracle(
-            numpy_policy(model.policy, activation),
-            eval_episodes,
-            10_000,
-            config.get("env_config"),
-        )
+        vec_env.close()
+        policy.load_state_dict(model.policy.state_dict())
+        return {
+            "timesteps": int(model.num_timesteps),
+            "critic_fit": critic,
+            "wall_time_s": time.perf_counter() - t0,
+        }
+
+
+def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict[str, Any]:
+    """Run the stages; write logs, checkpoints and the policy pair into ``out``."""
+    import torch
+    from stable_baselines3.common.logger import configure
+
+    from controllers.ppo import observation_scale, save_policy
+
+    check_config(config)
+    started, cpu_started = time.perf_counter(), time.process_time()
+    load_started = os.getloadavg()[0]
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    children_started = usage.ru_utime + usage.ru_stime
+    torch.set_num_threads(1)
+    torch.manual_seed(int(config["seed"]))
+    out.mkdir(parents=True, exist_ok=True)
+    policy = make_policy(config)
+    trainer = Trainer(config, out, show_progress)
+    trainer.logger = configure(str(out), ["csv", "tensorboard"])
+    report: dict[str, Any] = {
+        "seed": int(config["seed"]),
+        "n_envs": int(config["n_envs"]),
+        "observation": config["observation"],
+        "frame_stack": int(config["frame_stack"]),
+        "features": config["features"],
+        "net_arch": architecture(config),
+    }
+    try:
+        report["imitation"] = trainer.imitate(policy)
+        report["validation"] = [trainer.validate(policy, "imitation")]
+        if int(config["total_timesteps"]) > 0:
+            report["ppo"] = trainer.reinforce(policy)
+            report["validation"].append(trainer.validate(policy, "ppo end"))
+    finally:
+        trainer.runner.close()
+    if trainer.best is not None:
+        policy.load_state_dict(trainer.best["state_dict"])
+        report["chosen"] = {"stage": trainer.best["stage"], **trainer.best["report"]}
+    report["training_episode_seeds"] = [int(config["seed"]), trainer.next_seed - 1]
     report["wall_time_s"] = time.perf_counter() - started
+    # CPU time says what the wall time would be on a quiet machine: the machine is shared.
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    report["cpu_time_s"] = {
+        "main": time.process_time() - cpu_started,
+        "workers": children.ru_utime + children.ru_stime - children_started,
+    }
+    report["load_average"] = [load_started, os.getloadavg()[0]]
     report["torch_threads"] = torch.get_num_threads()
-    training = {k: v for k, v in report.items()}
+    training = dict(report)
     training["config"] = {k: v for k, v in config.items() if k != "_doc"}
     header, arrays = save_policy(
         out / "ppo_join.json",
-        actor_weights(model.policy),
-        model.policy.log_std.detach().cpu().numpy(),
+        actor_weights(policy),
+        policy.log_std.detach().cpu().numpy(),
         observation_scale(),
-        activation,
+        config["activation"],
         training,
+        frame_stack=int(config["frame_stack"]),
+        features=config["features"],
     )
     report["policy"] = {
         "header": str(header),
@@ -563,7 +838,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--timesteps", type=int, default=None, help="PPO steps (config: total_timesteps)"
     )
     parser.add_argument("--seed", type=int, default=None, help="seed (config: seed)")
-    parser.add_argument("--n-envs", type=int, default=None, help="parallel envs (config: n_envs)")
+    parser.add_argument(
+        "--n-envs", type=int, default=None, help="parallel envs and workers (config: n_envs)"
+    )
     parser.add_argument(
         "--out",
         type=Path,
