@@ -4,6 +4,7 @@ import json
 
 import pytest
 
+from fjoin_env.formations import FORMATIONS
 from train.cli import build_parser, main
 
 
@@ -78,6 +79,10 @@ def test_evaluate_reports_overall_and_per_formation(tmp_path, capsys):
         assert key in report["overall"]
     assert len(report["per_formation"]) == 6
     assert report["overall"]["success_rate"] >= 5 / 6
+    failed = report["failed_episodes"]
+    assert len(failed) == round(6 * (1 - report["overall"]["success_rate"]))
+    for episode in failed:
+        assert episode["seed"] == episode["episode"] and episode["formation"] in FORMATIONS
     assert (tmp_path / "trajectories.png").exists() and (tmp_path / "episodes.gif").exists()
 
 

@@ -132,6 +132,19 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, float]:
     return out
 
 
+def failure(k: int, formation: str, episode: dict[str, Any]) -> dict[str, Any]:
+    """What a user needs to replay a failed episode and see at a glance how it failed."""
+    info = episode["info"]
+    return {
+        "episode": k,
+        "seed": episode["seed"],
+        "formation": formation,
+        "collision": bool(info["collision"]),
+        "ospace_intrusion": bool(info["ospace_intrusion_steps"] > 0),
+        "final_position_error_m": float(info["final_position_error"]),
+    }
+
+
 def evaluate(
     controller: str,
     episodes: int,
@@ -186,6 +199,11 @@ def evaluate(
         "seed": seed,
         "overall": summarise(everything),
         "per_formation": {f: summarise(eps) for f, eps in results.items()},
+        "failed_episodes": [
+            failure(k, formation, done[k])
+            for k, formation, _ in jobs
+            if not done[k]["info"]["success"]
+        ],
     }
     return report, everything, [done[k] for k, _, _ in recorded_jobs]
 
