@@ -40,11 +40,14 @@ INBOUND_RANGE = 0.85  # [m] outliers' reach on the radial run-in
 LOOKAHEAD_TIME = 0.4  # [s] of driving checked for clearance before moving forward
 PERSON_CLEARANCE = 0.52  # [m] robot centre to a person's centre (0.25 + 0.22 + margin)
 OBSTACLE_CLEARANCE = 0.3  # [m] robot centre to the nearest point of an obstacle
+PASS_CLEARANCE = 0.8  # [m] from a person beside the group to the way round outside them
+SQUEEZE_GAP = 1.4  # [m] a person this close to a member leaves no way between them
+MAX_WIDENING = 1.5  # [m] the way round grows at most this much to pass outside people
 KEEP_SIDE_BEYOND = math.radians(120.0)  # [rad] keeps its way round while the spot is this far
 STUCK_STEPS = 25  # steps barely moving before it tries the other way round
 DETOUR_STEPS = 400  # [steps] at most, going round the other way
 ON_SPOT = 0.05  # [m]
-LEAVE_SPOT = 0.15  # [m] an arrived robot drives again once the spot is this far
+LEAVE_SPOT = 0.08  # [m] an arrived robot drives again once the spot is this far
 ALIGNED = math.radians(3.0)  # [rad]
 EXPLORE_STEPS = 30  # [steps] of walking to a new viewpoint (about 1.5 m)
 EXPLORE_KEEP_AWAY = 2.0  # [m] exploring heads for people farther than this
@@ -204,6 +207,7 @@ class ScriptedJoinController:
             # The way round is fixed (a detour): a fixed direction, not "the other way" of a
             # shorter way that flips as the robot passes the far side.
             side, off = forced_side, off - math.copysign(2.0 * math.pi, off)
+        safe_r = self._clear_of_outliers(obs, safe_r, spot_r, robot_a, side * abs(off))
         if robot_r > safe_r + 0.05:
             reach = math.acos(min(1.0, safe_r / robot_r))
             if abs(off) <= reach:
@@ -214,6 +218,34 @@ class ScriptedJoinController:
             return (cx + safe_r * math.cos(a), cy + safe_r * math.sin(a)), False, False
         a = robot_a + side * min(abs(off), ARC_LOOKAHEAD)
         return (cx + safe_r * math.cos(a), cy + safe_r * math.sin(a)), False, False
+
+    def _clear_of_outliers(
+        self, obs: np.ndarray, safe_r: float, spot_r: float, robot_a: float, arc: float
+    ) -> float:
+        """The radius to go round at so that the way round passes outside anyone not in the
+        group who stands on it: people beside a group stand about where the safe circle runs,
+        and squeezing between them and a member standing close is how the robot ends up in a
+        dead end.
+
+        ``arc`` is the signed angle still to go round (from the robot's angle about the
+        centre, ``robot_a``); people outside that arc, or already clear of it, change nothing.
+        """
+        cx, cy = float(obs[4]), float(obs[5])
+        people = obs[O.PEOPLE].reshape(O.N_PEOPLE, O.PERSON_FIELDS)
+        members = [(p[0], p[1]) for p in people if p[5] > 0.5 and p[4] > 0.5]
+        radius = safe_r
+        for p in people:
+            if p[5] < 0.5 or p[4] > 0.5:
+                continue
+            d = math.hypot(p[0] - cx, p[1] - cy)
+            if d < spot_r + 0.2 or d > safe_r + PASS_CLEARANCE:
+                continue  # at the o-space's edge (the run-in deals with it) or clear of the way
+            if all(math.hypot(p[0] - mx, p[1] - my) > SQUEEZE_GAP for mx, my in members):
+                continue  # the robot fits between them and the group
+            along = math.remainder(math.atan2(p[1] - cy, p[0] - cx) - robot_a, 2.0 * math.pi)
+            if arc * along > 0.0 and abs(along) < abs(arc):
+                radius = max(radius, d + PASS_CLEARANCE)
+        return min(radius, safe_r + MAX_WIDENING)
 
     def _avoid(self, obs: np.ndarray, target: tuple[float, float], inbound: bool) -> float:
         tx, ty = target

@@ -90,6 +90,42 @@ def test_walks_to_a_new_viewpoint_after_a_fruitless_full_turn():
     assert max(forward[:80]) == 0.0 and max(forward[80:]) > 0.5
 
 
+def _round_the_group(outlier_xy: tuple[float, float]) -> float:
+    """How far from the o-space centre the controller heads when it must go round a group
+    (centre 3 m ahead, spot 60 deg round its far side) with someone not in the group at
+    ``outlier_xy``; returns that distance."""
+    obs = np.zeros(O.SIZE, dtype=np.float32)
+    cx, cy = 3.0, 0.0
+    obs[0:2] = cx + 0.8 * math.cos(math.pi / 3), cy + 0.8 * math.sin(math.pi / 3)
+    obs[2:4], obs[4:6], obs[O.SPOT_KNOWN] = (1.0, 0.0), (cx, cy), 1.0
+    people = [
+        (cx + 0.8 * math.cos(2 * math.pi / 3), cy + 0.8 * math.sin(2 * math.pi / 3), 1.0),
+        (cx + 0.8, cy, 1.0),
+        (*outlier_xy, 0.0),
+    ]
+    slots = obs[O.PEOPLE].reshape(O.N_PEOPLE, O.PERSON_FIELDS)
+    for slot, (x, y, member) in zip(slots, people):
+        slot[:] = (x, y, 1.0, 0.0, member, 1.0)
+    obs[O.PEOPLE] = slots.reshape(-1)
+    (tx, ty), final, radial = ScriptedJoinController().plan(obs)
+    assert not final and not radial
+    return math.hypot(tx - cx, ty - cy)
+
+
+def test_goes_round_outside_someone_standing_close_to_a_member():
+    # Safe circle: 0.8 m spot radius + 1 m. Someone 0.9 m from the member at 120 deg, on
+    # that circle and on the way round: squeezing between them is a dead end, so the way
+    # round passes outside them (their 1.7 m + 0.8 m).
+    beside = (3.0 + 1.7 * math.cos(2 * math.pi / 3), 1.7 * math.sin(2 * math.pi / 3))
+    assert math.isclose(_round_the_group(beside), 2.5, abs_tol=1e-6)
+    # Someone with room to pass between them and the group, or not on the way, changes
+    # nothing.
+    roomy = (3.0 + 2.4 * math.cos(5 * math.pi / 6), 2.4 * math.sin(5 * math.pi / 6))
+    behind = (3.0 + 1.7 * math.cos(-2 * math.pi / 3), 1.7 * math.sin(-2 * math.pi / 3))
+    assert math.isclose(_round_the_group(roomy), 1.8, abs_tol=1e-6)
+    assert math.isclose(_round_the_group(behind), 1.8, abs_tol=1e-6)
+
+
 @pytest.mark.slow
 def test_joins_on_perception():
     from perception.wrapper import PerceptionObservation
