@@ -37,6 +37,7 @@ standardised features), so one grid fits every encoding.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -288,6 +289,17 @@ class CompiledRBF:
     ``bincount``. libsvm sums ``(z - s)^2`` and the products one by one instead, so the
     decision values differ in rounding only (below 1e-11 on the shipped models); a vote could
     flip only on a decision that close to zero.
+
+    One sample at a time (the Perceiver's frames), when the support vectors are float32
+    numbers (``SVMClassifier(round_support_vectors=True)``, the shipped models), the product
+    ``z.s`` - reading the support vectors, the bulk of the time and of the memory traffic a
+    frame - is first made in float32 from a float32 copy, half the bytes, and every decision
+    value comes with a bound on how far it can lie from the float64 one (the dot products'
+    worst-case rounding, ``(n + 1) u |z| |s|``, carried through the kernel and the
+    coefficients). When every decision is farther from zero than its bound, the votes - the
+    signs - are the float64 computation's, so is the class; otherwise (about one sample in
+    thirty on the shipped models) the float64 computation decides. Either way the class is
+    the one the float64 path gives.
     """
 
     BLOCK = 128  # samples per block: the padded kernel of a block stays a few megabytes
@@ -339,6 +351,71 @@ class CompiledRBF:
         # share[c, r] flattened: pair (i, j) reads share[i, j - 1] and share[j, i].
         self.from_first = self.first * (k - 1) + self.second - 1
         self.from_second = self.second * (k - 1) + self.first
+        self._setup_float32(sv)
+
+    def _setup_float32(self, sv: np.ndarray) -> None:
+        # The float32 first pass of one sample (class docstring); None when the support
+        # vectors are not float32 numbers, whose products float32 could not bound this way.
+        sv32 = sv.astype(np.float32)
+        self.support_vectors_t32: np.ndarray | None = None
+        if self.n_classes < 2 or not np.array_equal(sv32.astype(np.float64), sv):
+            return
+        self.support_vectors_t32 = np.ascontiguousarray(sv32.T)
+        n = sv.shape[1]
+        u32, u64 = 2.0**-24, 2.0**-53  # unit roundoffs
+        gamma32 = (n + 1) * u32 / (1.0 - (n + 1) * u32)  # z's rounding to float32 + n terms
+        gamma64 = n * u64 / (1.0 - n * u64)  # the float64 product's own rounding
+        # |d2_float32_pass - d2_float64| <= d2_slope |z| |s| + D2_SLACK (D2_SLACK: the float64
+        # sums |z|^2 + |s|^2 - 2 z.s, a few hundred at most, round below 1e-12).
+        self.d2_slope = 2.0 * (gamma32 + gamma64) * 1.001
+        self.support_norm_max = float(np.sqrt(self.support_sq.max(initial=0.0)))
+        self.support_sq_max = float(self.support_sq.max(initial=0.0))
+        # The bound's two sums over each class's support vectors, sum |a| |s| K and
+        # sum |a| K, in one float32 product (half the bytes; BOUND_GROWTH covers its rounding).
+        norm = np.concatenate([np.sqrt(self.support_sq), [0.0]])[self.padded_index]
+        magnitude = np.abs(self.class_coef)
+        self.bound_coef32 = np.ascontiguousarray(
+            np.concatenate([magnitude * norm[:, None, :], magnitude], axis=1), dtype=np.float32
+        )
+        self.abs_intercept = np.abs(self.intercept)
+
+    # Generous margins for what the bound's main terms leave out: the float64 rounding of the
+    # distances (relative to their terms' size), of the sums of a K (relative to sum |a| K),
+    # the float32 rounding of the bound's own sums (relative: positive terms, at most a few
+    # thousand, u = 6e-8 each) and kernel values below float32's range (absolute).
+    D2_ROUNDING = 16 * 2.0**-53
+    SHARE_SLACK = 1e-9
+    BOUND_GROWTH = 1.001
+    BOUND_FLOOR = 1e-25
+
+    def _certain_index(self, z: np.ndarray) -> int | None:
+        """The class of one standardised sample ``z (n_features,)`` from the float32 pass, or
+        ``None`` when a decision lies within its bound of zero (class docstring)."""
+        zz = float(z @ z)
+        z_norm = math.sqrt(zz)
+        zs = (z.astype(np.float32) @ self.support_vectors_t32).astype(np.float64)
+        d2 = zz + self.support_sq - 2.0 * zs
+        kernel = np.exp(-self.gamma * np.maximum(d2, 0.0))
+        padded = np.concatenate([kernel, [0.0]])[self.padded_index]  # (k, width)
+        k = self.n_classes
+        share = np.matmul(self.class_coef, padded[..., None]).reshape(-1)  # as _decision's
+        decision = share[self.from_first] + share[self.from_second] + self.intercept
+        sums = np.matmul(self.bound_coef32, padded.astype(np.float32)[..., None])
+        sums = sums.reshape(k, 2, k - 1).astype(np.float64) * self.BOUND_GROWTH
+        by_norm, by_size = sums[:, 0].reshape(-1), sums[:, 1].reshape(-1)
+        # |d2' - d2| <= slope |z| |s| + slack; |K' - K| <= K' expm1(gamma |d2' - d2|)
+        # <= K' y exp(y_max) for y = gamma |d2' - d2|.
+        slack = self.D2_ROUNDING * (zz + self.support_sq_max + 2.0 * z_norm * self.support_norm_max)
+        y_max = self.gamma * (self.d2_slope * z_norm * self.support_norm_max + slack)
+        grow = self.gamma * math.exp(y_max)
+        weighted = by_norm[self.from_first] + by_norm[self.from_second]
+        total = by_size[self.from_first] + by_size[self.from_second]
+        bound = grow * (self.d2_slope * z_norm * weighted + slack * total)
+        bound += self.SHARE_SLACK * (total + self.abs_intercept) + self.BOUND_FLOOR
+        if not np.logical_and.reduce(np.abs(decision) > bound):  # NaN: not certain either
+            return None
+        winner = np.where(decision > 0.0, self.first, self.second)
+        return int(np.bincount(winner, minlength=k).argmax())
 
     def decision_ovo(self, X: np.ndarray) -> np.ndarray:
         """libsvm's one-vs-one decision values ``(n, n_pairs)`` of raw (unscaled) features."""
@@ -365,6 +442,17 @@ class CompiledRBF:
             raise ValueError(f"expected features (n, {len(self.mean)}), got {X.shape}")
         if self.n_classes < 2 or len(X) == 0:
             return np.zeros(len(X), dtype=np.int64)
+        if len(X) == 1:
+            # One sample a frame (the Perceiver): the float32 pass when it is certain, else
+            # the same arithmetic as a block's.
+            Z = (X - self.mean) / self.scale
+            if self.support_vectors_t32 is not None:
+                certain = self._certain_index(Z[0])
+                if certain is not None:
+                    return np.array([certain], dtype=np.int64)
+            decision = self._decision(Z)[0]
+            winner = np.where(decision > 0.0, self.first, self.second)
+            return np.bincount(winner, minlength=self.n_classes).argmax(keepdims=True)
         out = np.empty(len(X), dtype=np.int64)
         for at in range(0, len(X), self.BLOCK):
             Z = (X[at : at + self.BLOCK] - self.mean) / self.scale

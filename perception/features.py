@@ -353,7 +353,14 @@ def _known(groups: list[Group], slots: list[np.ndarray], name: str) -> np.ndarra
     # A per-pose cache (view_yaw, pose_encoding) of the kept poses, if every group has it.
     if not groups or any(getattr(g, name) is None for g in groups):
         return None
-    return np.concatenate([getattr(g, name)[k] for g, k in zip(groups, slots, strict=True)])
+    values = [_take(getattr(g, name), k) for g, k in zip(groups, slots, strict=True)]
+    return values[0] if len(values) == 1 else np.concatenate(values)
+
+
+def _take(values: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    # values[rows], without the copy when rows keeps every row in order (_slot_indices of a
+    # group no larger than its slots); the callers do not write into the result.
+    return values if len(rows) == len(values) else values[rows]
 
 
 def _select_slots(kp: np.ndarray, max_people: int) -> np.ndarray:
@@ -442,12 +449,14 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
         groups = as_groups(X)
         out = np.zeros((len(groups), self.n_output_features_))
         slots = [_slot_indices(g.keypoints, int(self.max_people)) for g in groups]
-        kept = [g.keypoints[k] for g, k in zip(groups, slots, strict=True)]
+        kept = [_take(g.keypoints, k) for g, k in zip(groups, slots, strict=True)]
         sizes = [len(k) for k in kept]
         # Everything per pose is computed once for all poses of all groups (one call each
-        # costs about as much as a call for one pose).
+        # costs about as much as a call for one pose). clean_keypoints copies.
         allkp = (
-            clean_keypoints(np.concatenate(kept)) if sum(sizes) else np.zeros((0, N_KEYPOINTS, 3))
+            clean_keypoints(kept[0] if len(kept) == 1 else np.concatenate(kept))
+            if sum(sizes)
+            else np.zeros((0, N_KEYPOINTS, 3))
         )
         per_pose: dict[str, np.ndarray] = {}
         encoding = _known(groups, slots, "pose_encoding")
@@ -461,7 +470,7 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
             per_pose["boxes"] = _pose_boxes(allkp)
         if self._geometric():
             per_pose["ground"], per_pose["yaw"] = self._pose_geometry(
-                allkp, groups, sizes, _known(groups, slots, "view_yaw"), encoding
+                allkp, groups, sizes, _known(groups, slots, "view_yaw"), encoding, per_pose["boxes"]
             )
         at = 0
         for row, (group, n) in enumerate(zip(groups, sizes, strict=True)):
@@ -477,10 +486,16 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
         sizes: list[int],
         view_yaw: np.ndarray | None,
         encoding: np.ndarray | None,
+        boxes: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         # One regressor call for every pose of every group when they share an image size.
         if len({g.image_size for g in groups}) <= 1:
             size = groups[0].image_size if groups else DEFAULT_IMAGE_SIZE
+            if len(allkp) and hasattr(self.ground, "_predict_clean"):
+                # ``allkp`` is clean and its boxes known: the ground regressor need not
+                # clean or box them again (pose_geometry's numbers, fewer calls).
+                ground = _finite_ground(self.ground._predict_clean(allkp, size, encoding, boxes))
+                return ground, _facings(ground, allkp, self.orientation, view_yaw, encoding)
             return pose_geometry(
                 allkp, size, self.orientation, self.camera, view_yaw, self.ground, encoding
             )
@@ -734,6 +749,9 @@ class GroundCamera:
     pitch_deg: float = 6.0  # [deg] downward tilt
 
 
+_DEFAULT_CAMERA = GroundCamera()  # made once: the per-frame calls need not build one
+
+
 def estimate_ground(
     keypoints: np.ndarray,
     image_size: tuple[int, int],
@@ -834,10 +852,27 @@ def pose_geometry(
     if ground_model is not None:
         ground = ground_model.predict(kp, image_size, pose_encoding)
     else:
-        ground = estimate_ground(kp, image_size, camera or GroundCamera())
-    ground = np.where(np.isnan(ground), 0.0, ground)  # as np.nan_to_num(nan=0.0) ...
+        ground = estimate_ground(kp, image_size, camera or _DEFAULT_CAMERA)
+    ground = _finite_ground(ground)
+    return ground, _facings(ground, kp, orientation, view_yaw, pose_encoding)
+
+
+def _finite_ground(ground: np.ndarray) -> np.ndarray:
+    # NaN positions (nothing scored) at 0, as np.nan_to_num(nan=0.0) ...
+    ground = np.where(np.isnan(ground), 0.0, ground)
     if not np.logical_and.reduce(np.isfinite(ground), axis=None):
         ground = np.nan_to_num(ground)  # ... which also clamps infinities
+    return ground
+
+
+def _facings(
+    ground: np.ndarray,
+    kp: np.ndarray,
+    orientation: Any,
+    view_yaw: np.ndarray | None,
+    pose_encoding: np.ndarray | None,
+) -> np.ndarray:
+    # pose_geometry's body yaws of poses at finite ground positions.
     bearing = np.arctan2(ground[:, 1], ground[:, 0])
     if view_yaw is not None:
         relative = np.asarray(view_yaw, dtype=np.float64)
@@ -845,8 +880,7 @@ def pose_geometry(
         relative = orientation.predict_encoded(pose_encoding)
     else:
         relative = orientation.predict(kp)
-    yaw = np.angle(np.exp(1j * (relative + bearing + np.pi)))
-    return ground, yaw
+    return np.angle(np.exp(1j * (relative + bearing + np.pi)))
 
 
 def single_pose_encoding(keypoints: np.ndarray) -> np.ndarray:
@@ -984,17 +1018,30 @@ def ground_encoding(
     ground-plane estimate (:func:`estimate_ground`) as log range and bearing.
     ``pose_encoding``: the poses' single_pose_encoding when already computed."""
     kp = clean_keypoints(np.asarray(keypoints).reshape(-1, N_KEYPOINTS, 3))
+    return _ground_encoding(kp, image_size, camera, pose_encoding)
+
+
+def _ground_encoding(
+    kp: np.ndarray,
+    image_size: tuple[int, int],
+    camera: GroundCamera | None = None,
+    pose_encoding: np.ndarray | None = None,
+    boxes: np.ndarray | None = None,
+) -> np.ndarray:
+    # ground_encoding of already cleaned keypoints (n, 17, 3); ``boxes``: their _pose_boxes
+    # when already computed.
     n = len(kp)
     width, height = (float(v) for v in image_size)
     if n == 0:
         return np.zeros((0, N_KEYPOINTS * 8 + N_DESCRIPTORS + 6))
-    plane = _estimate_ground(kp, image_size, camera or GroundCamera(), 0.5)
+    plane = _estimate_ground(kp, image_size, camera or _DEFAULT_CAMERA, 0.5)
     plane = np.where(np.isnan(plane), 0.0, plane)
     reach = np.maximum(np.hypot(plane[:, 0], plane[:, 1]), 0.3)
     return np.concatenate(
         [
             single_pose_encoding(kp) if pose_encoding is None else pose_encoding,
-            _pose_boxes(kp) / np.array([width, height, width, height]),
+            (_pose_boxes(kp) if boxes is None else boxes)
+            / np.array([width, height, width, height]),
             np.log(reach)[:, None],
             np.arctan2(plane[:, 1], plane[:, 0])[:, None],
             kp[..., 0] / width,
@@ -1067,16 +1114,39 @@ class GroundRegressor(RegressorMixin, BaseEstimator):
 
         ``image_size`` (checked against the training one) and ``pose_encoding`` (the poses'
         :func:`single_pose_encoding`, when already computed) are optional."""
+        self._check_size(image_size)
+        kp = np.asarray(X, dtype=np.float64).reshape(-1, N_KEYPOINTS, 3)
+        if len(kp) == 0:
+            return np.zeros((0, 2))
+        return self._from_encoding(
+            ground_encoding(kp, self._size(), self.camera, pose_encoding), kp
+        )
+
+    def _predict_clean(
+        self,
+        kp: np.ndarray,
+        image_size: tuple[int, int] | None,
+        pose_encoding: np.ndarray | None,
+        boxes: np.ndarray | None,
+    ) -> np.ndarray:
+        # predict of cleaned keypoints (n, 17, 3) whose _pose_boxes may be known already
+        # (PoseFeatures.transform's): the same positions without cleaning them again.
+        self._check_size(image_size)
+        if len(kp) == 0:
+            return np.zeros((0, 2))
+        return self._from_encoding(
+            _ground_encoding(kp, self._size(), self.camera, pose_encoding, boxes), kp
+        )
+
+    def _check_size(self, image_size: tuple[int, int] | None) -> None:
         _fitted(self, "mlp_")
         if image_size is not None and tuple(int(v) for v in image_size) != self._size():
             raise ValueError(
                 f"this GroundRegressor was trained on {self._size()} images, "
                 f"not {tuple(image_size)}"
             )
-        kp = np.asarray(X, dtype=np.float64).reshape(-1, N_KEYPOINTS, 3)
-        if len(kp) == 0:
-            return np.zeros((0, 2))
-        encoded = ground_encoding(kp, self._size(), self.camera, pose_encoding)
+
+    def _from_encoding(self, encoded: np.ndarray, kp: np.ndarray) -> np.ndarray:
         out = _mlp_forward(self.scaler_, self.mlp_, encoded)
         xy = np.exp(out[:, 0:1]) * np.column_stack([np.cos(out[:, 1]), np.sin(out[:, 1])])
         seen = _any(kp[..., 2] > 0.0, axis=1)  # a NaN score is not > 0 either

@@ -141,6 +141,7 @@ class Perceiver:
         self.target = _check_target(target)
         self.robot_radius = robot_radius
         self._route = svm_route(self.models)
+        self._formation_onehots: dict[str, np.ndarray] = {}  # the angle SVM's formation columns
         first = self.models.get("formation" if self._route == "cascade" else "joint")
         encoder = getattr(getattr(first, "features_", None), "orientation", None)
         # The people's learned facings can stand in for the encoding's own regressor only when
@@ -207,7 +208,9 @@ class Perceiver:
         center = np.asarray(center, dtype=float)
         xy = np.array([people[m].position for m in members])
         yaw = np.array([people[m].yaw for m in members])
-        confidence = float(np.mean([people[m].confidence for m in members]))
+        # np.mean's own sum and division, without its Python wrapper (the same number).
+        confidence = float(np.add.reduce(np.array([people[m].confidence for m in members])))
+        confidence /= len(members)
         spots = joining_spots(xy, center, robot_radius=self.robot_radius)
         formation = recognise(xy, yaw, center)
         methods = {"grouping": grouping, "formation": "geometry", "view_angle": "geometry"}
@@ -259,7 +262,10 @@ class Perceiver:
         formation_svm, angle_svm = self.models["formation"], self.models["angle"]
         row = formation_svm.features_.transform([group])
         kind = str(formation_svm.classes_[formation_svm.compiled().predict_index(row)[0]])
-        onehot = np.array([[f == kind for f in angle_svm.features_.formations]], dtype=float)
+        onehot = self._formation_onehots.get(kind)
+        if onehot is None:
+            onehot = np.array([[f == kind for f in angle_svm.features_.formations]], dtype=float)
+            self._formation_onehots[kind] = onehot
         row = np.concatenate([row, onehot], axis=1)
         return kind, int(angle_svm.classes_[angle_svm.compiled().predict_index(row)[0]])
 

@@ -187,3 +187,38 @@ def test_rounded_support_vectors_are_float32_values(views) -> None:
     np.testing.assert_array_equal(sv.astype(np.float32).astype(np.float64), sv)
     Z = clf.features_.transform(groups)
     np.testing.assert_array_equal(clf.predict(groups), clf.pipeline_[1:].predict(Z))
+
+
+@pytest.mark.parametrize("name", ["formation", "angle"])
+def test_one_sample_float32_pass_gives_the_float64_class(name) -> None:
+    # The shipped models (float32 support vectors): samples along lines between support
+    # vectors of different classes cross the decision boundaries, so both the certain
+    # float32 pass and its float64 fallback are exercised; the class is the float64 vote's.
+    from perception.perceiver import default_models_dir, load_models
+
+    clf = load_models(default_models_dir())[name]
+    compiled = clf.compiled()
+    assert compiled.support_vectors_t32 is not None
+    sv = compiled.support_vectors_t.T
+    rng = np.random.default_rng(3)
+    a, b = rng.integers(0, len(sv), (2, 300))
+    t = rng.uniform(0.0, 1.0, (300, 1))
+    Z = np.vstack([(1.0 - t) * sv[a] + t * sv[b], sv[a[:50]]])
+    X = Z * compiled.scale + compiled.mean
+    reference = compiled._vote(compiled._decision((X - compiled.mean) / compiled.scale))
+    one_by_one = np.array([compiled.predict_index(x[None])[0] for x in X])
+    np.testing.assert_array_equal(one_by_one, reference)
+    certain = [compiled._certain_index((x - compiled.mean) / compiled.scale) for x in X]
+    assert sum(c is None for c in certain) >= 1  # the fallback ran
+    assert sum(c is not None for c in certain) >= len(X) // 2
+    assert len(set(reference.tolist())) >= 2
+
+
+def test_float64_support_vectors_skip_the_float32_pass(views) -> None:
+    groups, kinds, _ = views
+    clf = SVMClassifier(calibrate=False, **SMALL).fit(groups, kinds)
+    compiled = clf.compiled()
+    assert compiled.support_vectors_t32 is None  # not float32 numbers: no bound holds
+    Z = clf.features_.transform(groups)
+    one_by_one = [compiled.predict_index(z[None])[0] for z in Z]
+    np.testing.assert_array_equal(one_by_one, compiled.predict_index(Z))
