@@ -76,6 +76,7 @@ SPOT_BLEND = 0.25  # weight of a new joining-spot estimate, far from the spot
 SPOT_LOCK_DISTANCE = 2.0  # [m] closer than this, new estimates move the spot ever less
 SPOT_JUMP = 0.5  # [m] a new estimate this far from the spot is a different place
 SPOT_CONFIRM = 5  # frames in a row a different place must be seen before the spot moves
+SPOT_INSIST = 90  # frames in a row after which it moves even away from a spot seen free
 
 
 def _instances_of_poses(instances: np.ndarray, poses: list) -> np.ndarray:
@@ -446,7 +447,9 @@ class PerceptionObservation(gym.Wrapper):
             # The estimate moved far: a wrong first view, or a gap that only now shows. Move
             # there once the new place has been seen in SPOT_CONFIRM frames in a row, and not
             # from a spot the camera saw free to one it never looked at (a gap seen from the
-            # far side of a circle is often a member hidden behind the others).
+            # far side of a circle is often a member hidden behind the others) unless the new
+            # place persists for SPOT_INSIST frames (a gap behind the group, which the camera
+            # cannot look at from the spot it stands on).
             same = self.candidate is not None and np.hypot(*(new - self.candidate)) < SPOT_JUMP
             self.candidate_frames = self.candidate_frames + 1 if same else 1
             self.candidate = new.copy()
@@ -455,7 +458,9 @@ class PerceptionObservation(gym.Wrapper):
                 and not self._seen_taken(self.spot)
                 and not self._seen_free(new)
             )
-            if self.candidate_frames < SPOT_CONFIRM or stay:
+            if self.candidate_frames < SPOT_CONFIRM or (
+                stay and self.candidate_frames < SPOT_INSIST
+            ):
                 new, weight = self.spot, 0.0
             else:
                 weight, self.candidate, self.candidate_frames = 1.0, None, 0

@@ -95,3 +95,25 @@ def test_someone_out_of_view_is_not_forgotten():
     for _ in range(40):
         env.step(np.zeros(2, dtype=np.float32))
     assert len(env.tracks) >= seen
+
+
+def test_a_far_new_spot_must_persist_to_replace_one_seen_free():
+    from perception.wrapper import SPOT_CONFIRM, SPOT_INSIST
+
+    env = make()
+    env.reset(seed=0)
+    center = np.array([0.0, 0.0])
+    here, there = np.array([[1.0, 0.0, np.pi]]), np.array([[-1.0, 0.0, 0.0]])
+    # A spot the camera saw free, far from the robot (new estimates would blend in fully).
+    env.spot, env.seen_free = here[0, :2].copy(), [here[0, :2].copy()]
+    # A spot far away that the camera never looked at changes nothing ...
+    for frame in range(1, SPOT_INSIST):
+        spot = env._smoothed_spot(there, center, (5.0, 5.0))
+        assert np.allclose(spot[:2], here[0, :2]), frame
+    # ... until it has been seen in SPOT_INSIST frames in a row (a gap behind the group).
+    spot = env._smoothed_spot(there, center, (5.0, 5.0))
+    assert np.allclose(spot[:2], there[0, :2])
+    # Without the spot seen free, SPOT_CONFIRM frames are enough.
+    env.spot, env.seen_free, env.candidate = here[0, :2].copy(), [], None
+    moved = [env._smoothed_spot(there, center, (5.0, 5.0))[0] for _ in range(SPOT_CONFIRM)]
+    assert moved[-2] == 1.0 and moved[-1] == -1.0
