@@ -365,11 +365,21 @@ class CompiledRBF:
         u32, u64 = 2.0**-24, 2.0**-53  # unit roundoffs
         gamma32 = (n + 1) * u32 / (1.0 - (n + 1) * u32)  # z's rounding to float32 + n terms
         gamma64 = n * u64 / (1.0 - n * u64)  # the float64 product's own rounding
-        # |d2_float32_pass - d2_float64| <= d2_slope |z| |s| + D2_SLACK (D2_SLACK: the float64
-        # sums |z|^2 + |s|^2 - 2 z.s, a few hundred at most, round below 1e-12).
+        # |d2_float32_pass - d2_float64| <= d2_slope |z| |s| from the products, plus the
+        # float64 roundings (d2_rounding below).
         self.d2_slope = 2.0 * (gamma32 + gamma64) * 1.001
         self.support_norm_max = float(np.sqrt(self.support_sq.max(initial=0.0)))
         self.support_sq_max = float(self.support_sq.max(initial=0.0))
+        self.gamma_support_sq = self.gamma * self.support_sq
+        # The float64 roundings of the distances in either computation (a few operations on
+        # terms up to |z|^2 + |s|^2 + 2 |z| |s|, and the n-term |z|^2), generously.
+        self.d2_rounding = (2 * n + 16) * u64
+        # Pair p's three values (share, the bound's two sums) from a class sums row of
+        # 3 (k - 1): part q of class c, coefficient row r, sits at c 3 (k - 1) + q (k - 1) + r.
+        k = self.n_classes
+        rows = np.arange(3)[:, None] * (k - 1)
+        self.pair_first = (self.first * 3 * (k - 1) + self.second - 1)[None, :] + rows
+        self.pair_second = (self.second * 3 * (k - 1) + self.first)[None, :] + rows
         # The bound's two sums over each class's support vectors, sum |a| |s| K and
         # sum |a| K, in one float32 product (half the bytes; BOUND_GROWTH covers its rounding).
         norm = np.concatenate([np.sqrt(self.support_sq), [0.0]])[self.padded_index]
@@ -377,13 +387,12 @@ class CompiledRBF:
         self.bound_coef32 = np.ascontiguousarray(
             np.concatenate([magnitude * norm[:, None, :], magnitude], axis=1), dtype=np.float32
         )
-        self.abs_intercept = np.abs(self.intercept)
+        self.intercept_slack = self.SHARE_SLACK * np.abs(self.intercept) + self.BOUND_FLOOR
 
     # Generous margins for what the bound's main terms leave out: the float64 rounding of the
-    # distances (relative to their terms' size), of the sums of a K (relative to sum |a| K),
-    # the float32 rounding of the bound's own sums (relative: positive terms, at most a few
-    # thousand, u = 6e-8 each) and kernel values below float32's range (absolute).
-    D2_ROUNDING = 16 * 2.0**-53
+    # sums of a K (relative to sum |a| K), the float32 rounding of the bound's own sums
+    # (relative: positive terms, a few thousand at most, u = 6e-8 each) and kernel values
+    # below float32's range (absolute).
     SHARE_SLACK = 1e-9
     BOUND_GROWTH = 1.001
     BOUND_FLOOR = 1e-25
@@ -393,25 +402,40 @@ class CompiledRBF:
         ``None`` when a decision lies within its bound of zero (class docstring)."""
         zz = float(z @ z)
         z_norm = math.sqrt(zz)
-        zs = (z.astype(np.float32) @ self.support_vectors_t32).astype(np.float64)
-        d2 = zz + self.support_sq - 2.0 * zs
-        kernel = np.exp(-self.gamma * np.maximum(d2, 0.0))
-        padded = np.concatenate([kernel, [0.0]])[self.padded_index]  # (k, width)
+        zs = z.astype(np.float32) @ self.support_vectors_t32
+        # -gamma |z - s|^2 = 2 gamma z.s - gamma |s|^2 - gamma |z|^2, clipped at 0 as the
+        # distance is, into a buffer one longer whose last value is the padding's 0.
+        kernel = np.empty(len(zs) + 1)
+        exponent = kernel[:-1]
+        np.multiply(zs, 2.0 * self.gamma, out=exponent, dtype=np.float64)
+        exponent -= self.gamma_support_sq
+        exponent -= self.gamma * zz
+        np.minimum(exponent, 0.0, out=exponent)
+        np.exp(exponent, out=exponent)
+        kernel[-1] = 0.0
+        padded = kernel[self.padded_index]  # (k, width)
         k = self.n_classes
-        share = np.matmul(self.class_coef, padded[..., None]).reshape(-1)  # as _decision's
-        decision = share[self.from_first] + share[self.from_second] + self.intercept
-        sums = np.matmul(self.bound_coef32, padded.astype(np.float32)[..., None])
-        sums = sums.reshape(k, 2, k - 1).astype(np.float64) * self.BOUND_GROWTH
-        by_norm, by_size = sums[:, 0].reshape(-1), sums[:, 1].reshape(-1)
+        # Each class's share of every coefficient row (as _decision's) and its two bound
+        # sums, side by side: (k, 3 (k - 1)); then every pair's three values at once.
+        sums = np.concatenate(
+            [
+                np.matmul(self.class_coef, padded[..., None]).reshape(k, k - 1),
+                np.matmul(self.bound_coef32, padded.astype(np.float32)[..., None]).reshape(
+                    k, 2 * (k - 1)
+                ),
+            ],
+            axis=1,
+        ).reshape(-1)
+        pair = sums[self.pair_first] + sums[self.pair_second]  # (3, n_pairs)
+        decision = pair[0] + self.intercept
         # |d2' - d2| <= slope |z| |s| + slack; |K' - K| <= K' expm1(gamma |d2' - d2|)
-        # <= K' y exp(y_max) for y = gamma |d2' - d2|.
-        slack = self.D2_ROUNDING * (zz + self.support_sq_max + 2.0 * z_norm * self.support_norm_max)
+        # <= K' y exp(y_max) for y = gamma |d2' - d2|; the float32 sums grow by BOUND_GROWTH.
+        slack = self.d2_rounding * (zz + self.support_sq_max + 2.0 * z_norm * self.support_norm_max)
         y_max = self.gamma * (self.d2_slope * z_norm * self.support_norm_max + slack)
-        grow = self.gamma * math.exp(y_max)
-        weighted = by_norm[self.from_first] + by_norm[self.from_second]
-        total = by_size[self.from_first] + by_size[self.from_second]
-        bound = grow * (self.d2_slope * z_norm * weighted + slack * total)
-        bound += self.SHARE_SLACK * (total + self.abs_intercept) + self.BOUND_FLOOR
+        grow = self.gamma * math.exp(y_max) * self.BOUND_GROWTH
+        bound = pair[1] * (grow * self.d2_slope * z_norm)
+        bound += pair[2] * (grow * slack + self.SHARE_SLACK * self.BOUND_GROWTH)
+        bound += self.intercept_slack
         if not np.logical_and.reduce(np.abs(decision) > bound):  # NaN: not certain either
             return None
         winner = np.where(decision > 0.0, self.first, self.second)

@@ -297,8 +297,11 @@ def _descriptors(kp: np.ndarray, min_score: float = 0.5) -> np.ndarray:
     x, score = kp[..., 0], kp[..., 2]
     good = score >= min_score
     n_good = _add(good, axis=1)
-    use = np.where((n_good >= 2)[:, None], good, score > 0.0)
-    enough = _add(use, axis=1) >= 2
+    if _min(n_good, axis=None, initial=N_KEYPOINTS) >= 2:  # the usual case: no fallback
+        use, enough = good, n_good >= 2
+    else:
+        use = np.where((n_good >= 2)[:, None], good, score > 0.0)
+        enough = _add(use, axis=1) >= 2
     # Unused keypoints at +-inf leave the extremes to the used ones (an empty set gives
     # -inf, which the 1 px floor and ``enough`` replace). Columns: width, height.
     seen = use[..., None]
@@ -344,9 +347,10 @@ def _pose_boxes(kp: np.ndarray, min_score: float = CONFIDENCE_EDGES[0]) -> np.nd
         use[fallback] = (score > 0.0)[fallback]
         use[~_any(use, axis=1)] = True
     seen = use[..., None]
-    lo = _min(np.where(seen, kp[..., :2], np.inf), axis=1)
-    hi = _max(np.where(seen, kp[..., :2], -np.inf), axis=1)
-    return np.concatenate([lo, hi], axis=1)
+    box = np.empty((len(kp), 4))
+    _min(np.where(seen, kp[..., :2], np.inf), axis=1, out=box[:, :2])
+    _max(np.where(seen, kp[..., :2], -np.inf), axis=1, out=box[:, 2:])
+    return box
 
 
 def _known(groups: list[Group], slots: list[np.ndarray], name: str) -> np.ndarray | None:

@@ -95,6 +95,7 @@ _SOURCE_WEIGHT = {"depth": 1.0, "ankles": 0.8, "hips": 0.5}  # confidence of eac
 
 def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Median over axis 1 of ``values (n, k, c)`` where ``mask (n, k)``; NaN where none is.
+    The masked values must be finite.
 
     The same numbers as ``np.median`` of each row's masked values: the middle of the sorted
     values, the mean of the two middle ones for an even count."""
@@ -103,8 +104,9 @@ def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     rows = np.arange(len(values))
     low = ordered[rows, np.maximum(count - 1, 0) // 2]
     high = ordered[rows, count // 2]
-    with np.errstate(invalid="ignore"):
-        median = (low + high) / 2.0
+    # A row with nothing masked reads inf twice (inf, no warning) and is NaN below; finite
+    # masked values give finite means: no np.errstate needed (it costs more than the sum).
+    median = (low + high) / 2.0
     return np.where((count > 0)[:, None], median, np.nan)
 
 
@@ -173,7 +175,7 @@ class GroundProjector:
             return [e for e in (self.estimate(p, depth, learned=False) for p in poses) if e]
         if not poses:
             return []
-        allkp = np.stack([p.keypoints for p in poses])
+        allkp = np.array([p.keypoints for p in poses])  # np.stack, without its wrapper
         centres, sources = self.positions(allkp, depth)
         keep = [i for i, src in enumerate(sources) if src]
         if not keep:
@@ -230,8 +232,9 @@ class GroundProjector:
             length = np.sqrt(np.add.reduce(rays * rays, axis=2, keepdims=True))
             axis = (self.origin[:2] + rays * d[..., None]) + SURFACE_TO_CENTRE * (rays / length)
             found = _masked_median(axis, good)
-            for i in np.flatnonzero(np.logical_or.reduce(good, axis=1)):
-                centres[i], sources[i] = found[i], "depth"
+            has_depth = np.logical_or.reduce(good, axis=1)
+            centres[has_depth] = found[has_depth]
+            sources = ["depth" if d else "" for d in has_depth.tolist()]
         for i in range(n):
             if not sources[i] and seen[i]:
                 centre, source = self._plane_position(kp[i], ok[i])

@@ -248,14 +248,14 @@ class Perceiver:
         same). Decisions only: calibrated probabilities would cost milliseconds a frame, so
         the formation's confidence stays the members' mean pose confidence.
         """
-        keypoints = np.stack([p.pose.keypoints for p in members])
+        keypoints = np.array([p.pose.keypoints for p in members])  # np.stack, cheaper
         view_yaw = [p.view_yaw for p in members]
         known = self._shared_view_yaw and all(v is not None for v in view_yaw)
         encoding = [p.pose_encoding for p in members]
         group = Group(
             keypoints,
             view_yaw=np.array(view_yaw, dtype=float) if known else None,
-            pose_encoding=None if any(e is None for e in encoding) else np.stack(encoding),
+            pose_encoding=None if any(e is None for e in encoding) else np.array(encoding),
         )
         if self._route == "joint":
             return split_joint_label(self.models["joint"].predict([group])[0])

@@ -312,3 +312,20 @@ def test_ground_regressor_learns_positions(orientation) -> None:
     frozen = FrozenEstimator(reg)
     xy, _ = pose_geometry(test, (640, 480), orientation, ground_model=frozen)
     np.testing.assert_allclose(xy, reg.predict(test))
+
+
+def test_descriptors_of_a_batch_are_each_poses_own() -> None:
+    # A batch with a barely seen pose takes the fallback branch for everyone; poses alone
+    # (all well seen) take the short one: the same numbers either way.
+    from perception.features import pose_descriptors_batch
+
+    rng = np.random.default_rng(4)
+    poses = [person_pose(2.0 + k, 0.3 * k, 150.0 + 20 * k, rng=rng) for k in range(4)]
+    faint = poses[0].copy()
+    faint[:, 2] = 0.1
+    faint[3, 2] = 0.6  # one confident keypoint: fewer than two, so every scored one is used
+    batch = np.stack(poses + [faint])
+    together = pose_descriptors_batch(batch)
+    alone = np.vstack([pose_descriptors_batch(kp[None]) for kp in batch])
+    np.testing.assert_array_equal(together, alone)
+    assert together[-1, 6] != 0.0  # the faint pose still has an aspect from its scored points
