@@ -358,7 +358,12 @@ class CompiledRBF:
         # vectors are not float32 numbers, whose products float32 could not bound this way.
         sv32 = sv.astype(np.float32)
         self.support_vectors_t32: np.ndarray | None = None
-        if self.n_classes < 2 or not np.array_equal(sv32.astype(np.float64), sv):
+        norms = np.sqrt(self.support_sq)
+        if (
+            self.n_classes < 2
+            or not np.array_equal(sv32.astype(np.float64), sv)
+            or norms.min(initial=np.inf) < 1e-6
+        ):
             return
         self.support_vectors_t32 = np.ascontiguousarray(sv32.T)
         n = sv.shape[1]
@@ -374,19 +379,20 @@ class CompiledRBF:
         # The float64 roundings of the distances in either computation (a few operations on
         # terms up to |z|^2 + |s|^2 + 2 |z| |s|, and the n-term |z|^2), generously.
         self.d2_rounding = (2 * n + 16) * u64
-        # Pair p's three values (share, the bound's two sums) from a class sums row of
-        # 3 (k - 1): part q of class c, coefficient row r, sits at c 3 (k - 1) + q (k - 1) + r.
+        # Pair p's two values (share, the bound's sum) from a class sums row of 2 (k - 1):
+        # part q of class c, coefficient row r, sits at c 2 (k - 1) + q (k - 1) + r.
         k = self.n_classes
-        rows = np.arange(3)[:, None] * (k - 1)
-        self.pair_first = (self.first * 3 * (k - 1) + self.second - 1)[None, :] + rows
-        self.pair_second = (self.second * 3 * (k - 1) + self.first)[None, :] + rows
-        # The bound's two sums over each class's support vectors, sum |a| |s| K and
-        # sum |a| K, in one float32 product (half the bytes; BOUND_GROWTH covers its rounding).
-        norm = np.concatenate([np.sqrt(self.support_sq), [0.0]])[self.padded_index]
-        magnitude = np.abs(self.class_coef)
+        rows = np.arange(2)[:, None] * (k - 1)
+        self.pair_first = (self.first * 2 * (k - 1) + self.second - 1)[None, :] + rows
+        self.pair_second = (self.second * 2 * (k - 1) + self.first)[None, :] + rows
+        # The bound's sum over each class's support vectors, sum |a| |s| K, as a float32
+        # product (half the bytes; BOUND_GROWTH covers its rounding); sum |a| K is at most
+        # that over the smallest |s|.
+        norm = np.concatenate([norms, [0.0]])[self.padded_index]
         self.bound_coef32 = np.ascontiguousarray(
-            np.concatenate([magnitude * norm[:, None, :], magnitude], axis=1), dtype=np.float32
+            np.abs(self.class_coef) * norm[:, None, :], dtype=np.float32
         )
+        self.inverse_norm_min = 1.0 / float(norms.min())
         self.intercept_slack = self.SHARE_SLACK * np.abs(self.intercept) + self.BOUND_FLOOR
 
     # Generous margins for what the bound's main terms leave out: the float64 rounding of the
@@ -415,27 +421,29 @@ class CompiledRBF:
         kernel[-1] = 0.0
         padded = kernel[self.padded_index]  # (k, width)
         k = self.n_classes
-        # Each class's share of every coefficient row (as _decision's) and its two bound
-        # sums, side by side: (k, 3 (k - 1)); then every pair's three values at once.
+        # Each class's share of every coefficient row (as _decision's) and its bound sum side
+        # by side: (k, 2 (k - 1)); then every pair's two values at once.
         sums = np.concatenate(
             [
                 np.matmul(self.class_coef, padded[..., None]).reshape(k, k - 1),
                 np.matmul(self.bound_coef32, padded.astype(np.float32)[..., None]).reshape(
-                    k, 2 * (k - 1)
+                    k, k - 1
                 ),
             ],
             axis=1,
         ).reshape(-1)
-        pair = sums[self.pair_first] + sums[self.pair_second]  # (3, n_pairs)
+        pair = sums[self.pair_first] + sums[self.pair_second]  # (2, n_pairs)
         decision = pair[0] + self.intercept
         # |d2' - d2| <= slope |z| |s| + slack; |K' - K| <= K' expm1(gamma |d2' - d2|)
-        # <= K' y exp(y_max) for y = gamma |d2' - d2|; the float32 sums grow by BOUND_GROWTH.
+        # <= K' y exp(y_max) for y = gamma |d2' - d2|; the float32 sum grows by BOUND_GROWTH;
+        # the terms in sum |a| K (slack, SHARE_SLACK) read it as sum |a| |s| K / min |s|.
         slack = self.d2_rounding * (zz + self.support_sq_max + 2.0 * z_norm * self.support_norm_max)
         y_max = self.gamma * (self.d2_slope * z_norm * self.support_norm_max + slack)
         grow = self.gamma * math.exp(y_max) * self.BOUND_GROWTH
-        bound = pair[1] * (grow * self.d2_slope * z_norm)
-        bound += pair[2] * (grow * slack + self.SHARE_SLACK * self.BOUND_GROWTH)
-        bound += self.intercept_slack
+        per_weighted = grow * self.d2_slope * z_norm + self.inverse_norm_min * (
+            grow * slack + self.SHARE_SLACK * self.BOUND_GROWTH
+        )
+        bound = pair[1] * per_weighted + self.intercept_slack
         if not np.logical_and.reduce(np.abs(decision) > bound):  # NaN: not certain either
             return None
         winner = np.where(decision > 0.0, self.first, self.second)
