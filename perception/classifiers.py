@@ -297,9 +297,11 @@ class CompiledRBF:
     value comes with a bound on how far it can lie from the float64 one (the dot products'
     worst-case rounding, ``(n + 1) u |z| |s|``, carried through the kernel and the
     coefficients). When every decision is farther from zero than its bound, the votes - the
-    signs - are the float64 computation's, so is the class; otherwise (about one sample in
-    thirty on the shipped models) the float64 computation decides. Either way the class is
-    the one the float64 path gives.
+    signs - are the float64 computation's, so is the class; otherwise the float64
+    computation decides (on the shipped models: 4 and 1 of 137 groups of rendered frames for
+    the formation and the angle SVM, 3 % and 1.5 % of samples drawn across the decision
+    boundaries; the float32 decisions lay within 4 % of their bounds of the float64 ones).
+    Either way the class is the one the float64 path gives.
     """
 
     BLOCK = 128  # samples per block: the padded kernel of a block stays a few megabytes
