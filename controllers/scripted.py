@@ -32,6 +32,7 @@ from fjoin_env import observation as O
 
 SAFE_MARGIN = 1.0  # [m] beyond the spot's radius while going round
 APPROACH_CONE = math.radians(6.0)  # [rad] off the spot's ray at which it turns inward
+APPROACH_LATERAL = 0.2  # [m] off the spot's ray, close in, that still counts as on it
 ARC_LOOKAHEAD = math.radians(30.0)  # [rad] along the safe circle
 AVOID_RANGE = 1.1  # [m] outliers and obstacles closer than this push the heading away
 MEMBER_RANGE = 0.75  # [m] members of the target group closer than this push too
@@ -191,7 +192,10 @@ class ScriptedJoinController:
         robot_a = math.atan2(-cy, -cx)
         spot_a = math.atan2(sy - cy, sx - cx)
         off = math.remainder(spot_a - robot_a, 2.0 * math.pi)
-        if abs(off) <= APPROACH_CONE and robot_r <= safe_r + 0.3:
+        on_ray = abs(off) <= APPROACH_CONE or (
+            abs(off) < math.pi / 4 and robot_r * math.sin(abs(off)) <= APPROACH_LATERAL
+        )
+        if on_ray and robot_r <= safe_r + 0.3:
             along = max(spot_r, robot_r - 0.45)
             if along - spot_r < 0.3:
                 return (sx, sy), True, True

@@ -144,3 +144,18 @@ def test_joins_on_perception():
     joined = [i for i in infos if i["success"]]
     assert len(joined) >= 8, [i["formation"] for i in infos if not i["success"]]
     assert all(i["stopping_distance_error"] < 0.25 for i in joined)
+
+
+def test_close_in_a_few_centimetres_off_the_spots_ray_is_on_it():
+    # Centre 1.4 m ahead; a spot 8 deg round from the robot's side lies on a ray passing
+    # 0.19 m beside the robot (outside the 6 deg cone): it runs in instead of turning back to
+    # the safe circle (it dithered there beside a table). 35 deg round is not on the ray.
+    def radial(degrees_round: float) -> bool:
+        obs = np.zeros(O.SIZE, dtype=np.float32)
+        a = math.pi - math.radians(degrees_round)
+        obs[0:2] = 1.4 + 0.55 * math.cos(a), 0.55 * math.sin(a)
+        obs[2:4], obs[4:6], obs[O.SPOT_KNOWN] = (1.0, 0.0), (1.4, 0.0), 1.0
+        return ScriptedJoinController().plan(obs)[2]
+
+    assert radial(0.0) and radial(8.0) and radial(-8.0)
+    assert not radial(35.0) and not radial(-35.0)
