@@ -6,6 +6,9 @@ truth: the upper bound), ``goto`` (the plain go-to-spot controller on ground tru
 ``ppo`` (a trained policy on perception's estimates). Episodes cycle through every formation;
 start positions are drawn all round the group (behind it and at the occluded 0-degree views
 included) with 0-3 outliers. Everything is seeded: the same command gives the same table.
+With ``--json`` the report also lists ``failed_episodes`` (index, seed, formation, whether it
+collided or entered the o-space, final position error); ``fjoin demo --seed S --formation F``
+replays a ``scripted`` one, frame by frame.
 """
 
 from __future__ import annotations
