@@ -928,8 +928,6 @@ class OrientationRegressor(RegressorMixin, BaseEstimator):
 
     def fit(self, X: np.ndarray, y: np.ndarray) -> OrientationRegressor:
         """``X`` poses ``(n, 17, 3)``, ``y`` view-relative yaw [rad] ``(n,)``."""
-        from sklearn.neural_network import MLPRegressor
-        from sklearn.preprocessing import StandardScaler
 
         Z = single_pose_encoding(X)
         theta = np.asarray(y, dtype=float).reshape(-1)
@@ -937,16 +935,9 @@ class OrientationRegressor(RegressorMixin, BaseEstimator):
             raise ValueError(f"{len(Z)} poses but {len(theta)} yaws")
         if not np.isfinite(theta).all():
             raise ValueError("OrientationRegressor.fit: yaws must be finite")
-        self.scaler_ = StandardScaler().fit(Z)
-        self.mlp_ = MLPRegressor(
-            hidden_layer_sizes=tuple(self.hidden),
-            alpha=self.alpha,
-            max_iter=int(self.max_iter),
-            random_state=self.random_state,
-            early_stopping=True,
-            n_iter_no_change=15,
-        ).fit(self.scaler_.transform(Z), np.column_stack([np.cos(theta), np.sin(theta)]))
-        compact_mlp(self.mlp_)
+        self.scaler_, self.mlp_ = fit_scaled_mlp(
+            self, Z, np.column_stack([np.cos(theta), np.sin(theta)])
+        )
         return self
 
     def predict(self, X: np.ndarray) -> np.ndarray:
@@ -984,6 +975,25 @@ def _fitted(estimator: Any, attribute: str) -> None:
             f"This {type(estimator).__name__} instance is not fitted yet. Call 'fit' with "
             "appropriate arguments before using this estimator."
         )
+
+
+def fit_scaled_mlp(estimator: Any, Z: np.ndarray, targets: np.ndarray) -> tuple[Any, Any]:
+    """A ``StandardScaler`` and an ``MLPRegressor`` (the estimator's ``hidden``, ``alpha``,
+    ``max_iter`` and ``random_state``; early stopping) fitted on ``Z`` -> ``targets``, the
+    MLP compacted: what both regressors of this module fit."""
+    from sklearn.neural_network import MLPRegressor
+    from sklearn.preprocessing import StandardScaler
+
+    scaler = StandardScaler().fit(Z)
+    mlp = MLPRegressor(
+        hidden_layer_sizes=tuple(estimator.hidden),
+        alpha=estimator.alpha,
+        max_iter=int(estimator.max_iter),
+        random_state=estimator.random_state,
+        early_stopping=True,
+        n_iter_no_change=15,
+    ).fit(scaler.transform(Z), targets)
+    return scaler, compact_mlp(mlp)
 
 
 def compact_mlp(mlp: Any) -> Any:
@@ -1083,8 +1093,6 @@ class GroundRegressor(RegressorMixin, BaseEstimator):
 
     def fit(self, X: np.ndarray, y: np.ndarray) -> GroundRegressor:
         """``X`` poses ``(n, 17, 3)``, ``y`` their ground positions ``(n, 2)`` [m], robot frame."""
-        from sklearn.neural_network import MLPRegressor
-        from sklearn.preprocessing import StandardScaler
 
         Z = ground_encoding(X, self._size(), self.camera)
         xy = np.asarray(y, dtype=float).reshape(-1, 2)
@@ -1093,19 +1101,9 @@ class GroundRegressor(RegressorMixin, BaseEstimator):
         reach = np.hypot(xy[:, 0], xy[:, 1])
         if not (np.isfinite(xy).all() and (reach > 0.0).all()):
             raise ValueError("GroundRegressor.fit: ground positions must be finite and not 0")
-        self.scaler_ = StandardScaler().fit(Z)
-        self.mlp_ = MLPRegressor(
-            hidden_layer_sizes=tuple(self.hidden),
-            alpha=self.alpha,
-            max_iter=int(self.max_iter),
-            random_state=self.random_state,
-            early_stopping=True,
-            n_iter_no_change=15,
-        ).fit(
-            self.scaler_.transform(Z),
-            np.column_stack([np.log(reach), np.arctan2(xy[:, 1], xy[:, 0])]),
+        self.scaler_, self.mlp_ = fit_scaled_mlp(
+            self, Z, np.column_stack([np.log(reach), np.arctan2(xy[:, 1], xy[:, 0])])
         )
-        compact_mlp(self.mlp_)
         return self
 
     def predict(

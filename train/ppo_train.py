@@ -403,6 +403,40 @@ class Demonstrations:
         }
 
 
+def _network_inputs(data: Demonstrations, config: dict[str, Any]) -> tuple[dict, Any, Any]:
+    """The demonstrations' arrays, their frames as network features ``obs`` and the rows
+    each step stacks (``history``): step ``i``'s input is ``obs[history[i]]`` flattened."""
+    import torch
+
+    from controllers.ppo import frame_features
+
+    arrays = data.arrays(int(config["frame_stack"]))
+    obs = torch.as_tensor(
+        frame_features(arrays["observations"], config["features"]).astype(np.float32)
+    )
+    return arrays, obs, torch.as_tensor(arrays["history"])
+
+
+def _minibatches(
+    obs: Any, history: Any, batch: int, epochs: int, rng: np.random.Generator
+) -> Iterable[tuple[int, Any, Any]]:
+    """``(epoch, step indices, network inputs)`` over ``epochs`` shuffled passes."""
+    import torch
+
+    n = len(history)
+    for epoch in range(epochs):
+        order = torch.as_tensor(rng.permutation(n))
+        for start in range(0, n, batch):
+            idx = order[start : start + batch]
+            yield epoch, idx, obs[history[idx]].reshape(len(idx), -1)
+
+
+def _last_epoch_mean(losses: list[tuple[int, float, int]], epochs: int, n: int) -> float:
+    """Mean per-sample loss of the last pass (NaN without one): what the fit reports."""
+    last = [loss * size for epoch, loss, size in losses if epoch == epochs - 1]
+    return sum(last) / n if last else float("nan")
+
+
 def fit_demonstrations(
     policy: Any,
     data: Demonstrations,
@@ -413,15 +447,8 @@ def fit_demonstrations(
     """Regress the actor's mean onto the expert's actions (``epochs`` passes)."""
     import torch
 
-    from controllers.ppo import frame_features
-
     fit = config["fit"]
-    k = int(config["frame_stack"])
-    arrays = data.arrays(k)
-    obs = torch.as_tensor(
-        frame_features(arrays["observations"], config["features"]).astype(np.float32)
-    )
-    history = torch.as_tensor(arrays["history"])
+    arrays, obs, history = _network_inputs(data, config)
     act = torch.as_tensor(arrays["actions"])
     params = [
         *policy.mlp_extractor.policy_net.parameters(),
@@ -436,26 +463,21 @@ def fit_demonstrations(
     schedule = torch.optim.lr_scheduler.LambdaLR(
         optimiser, lambda s: 0.1 + 0.45 * (1.0 + math.cos(math.pi * min(1.0, s / steps)))
     )
-    loss_sum = float("nan")
-    for _ in range(epochs):
-        order = torch.as_tensor(rng.permutation(n))
-        loss_sum = 0.0
-        for start in range(0, n, batch):
-            idx = order[start : start + batch]
-            x = obs[history[idx]].reshape(len(idx), -1)
-            latent_pi = policy.mlp_extractor.forward_actor(policy.pi_features_extractor(x))
-            error = policy.action_net(latent_pi) - act[idx]
-            # Driving on where the expert brakes is how imitations collide: forward commands
-            # above the expert's cost 1 + brake_weight times as much as those below.
-            weight = torch.ones_like(error)
-            weight[:, 0] += brake_weight * (error[:, 0] > 0)
-            loss = (weight * error * error).mean()
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            schedule.step()
-            loss_sum += float(loss.detach()) * len(idx)
-    return {"samples": n, "actor_loss": loss_sum / n}
+    losses = []
+    for epoch, idx, x in _minibatches(obs, history, batch, epochs, rng):
+        latent_pi = policy.mlp_extractor.forward_actor(policy.pi_features_extractor(x))
+        error = policy.action_net(latent_pi) - act[idx]
+        # Driving on where the expert brakes is how imitations collide: forward commands
+        # above the expert's cost 1 + brake_weight times as much as those below.
+        weight = torch.ones_like(error)
+        weight[:, 0] += brake_weight * (error[:, 0] > 0)
+        loss = (weight * error * error).mean()
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+        schedule.step()
+        losses.append((epoch, float(loss.detach()), len(idx)))
+    return {"samples": n, "actor_loss": _last_epoch_mean(losses, epochs, n)}
 
 
 def fit_critic(
@@ -469,32 +491,21 @@ def fit_critic(
     advantages that mean something instead of a random baseline."""
     import torch
 
-    from controllers.ppo import frame_features
-
     fit = config["fit"]
-    arrays = data.arrays(int(config["frame_stack"]))
-    obs = torch.as_tensor(
-        frame_features(arrays["observations"], config["features"]).astype(np.float32)
-    )
-    history = torch.as_tensor(arrays["history"])
+    arrays, obs, history = _network_inputs(data, config)
     ret = torch.as_tensor(arrays["returns"]).unsqueeze(1)
     params = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
     optimiser = torch.optim.Adam(params, lr=float(fit["learning_rate"]))
-    batch, n = int(fit["batch_size"]), len(ret)
-    loss_sum = float("nan")
-    for _ in range(epochs):
-        order = torch.as_tensor(rng.permutation(n))
-        loss_sum = 0.0
-        for start in range(0, n, batch):
-            idx = order[start : start + batch]
-            x = obs[history[idx]].reshape(len(idx), -1)
-            latent = policy.mlp_extractor.forward_critic(policy.vf_features_extractor(x))
-            loss = torch.nn.functional.mse_loss(policy.value_net(latent), ret[idx])
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            loss_sum += float(loss.detach()) * len(idx)
-    return {"samples": n, "critic_mse": loss_sum / n}
+    n = len(ret)
+    losses = []
+    for epoch, idx, x in _minibatches(obs, history, int(fit["batch_size"]), epochs, rng):
+        latent = policy.mlp_extractor.forward_critic(policy.vf_features_extractor(x))
+        loss = torch.nn.functional.mse_loss(policy.value_net(latent), ret[idx])
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+        losses.append((epoch, float(loss.detach()), len(idx)))
+    return {"samples": n, "critic_mse": _last_epoch_mean(losses, epochs, n)}
 
 
 def make_policy(config: dict[str, Any]) -> Any:
