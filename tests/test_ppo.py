@@ -445,7 +445,8 @@ def test_training_smoke_run(tmp_path):
     assert list(tmp_path.glob("events.out.tfevents.*"))
     assert list((tmp_path / "checkpoints").glob("ppo_*_steps.zip"))
     policy = load_policy(tmp_path / "ppo_join.json")
-    assert policy.header["net_arch"] == [16] and policy.frame_stack == 4
+    assert policy.header["net_arch"] == [16]
+    assert policy.frame_stack == ppo_train.load_config()["frame_stack"]
     assert policy.features == "polar"
     assert policy.header["training"]["ppo"]["timesteps"] == report["ppo"]["timesteps"]
     action, _ = policy.predict(np.zeros(O.SIZE, dtype=np.float32), deterministic=True)
