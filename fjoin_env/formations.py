@@ -186,47 +186,86 @@ def joining_spots(
 
     Rows are ordered widest gap first.
     """
-    positions = np.asarray(positions, dtype=float).reshape(-1, 2)
-    center = np.asarray(center, dtype=float)
-    if len(positions) == 0:
+    ring = _Ring(positions, center)
+    if ring.n == 0:
         raise ValueError("a group needs at least one member to have a joining spot")
-    rel = positions - center
-    dirs = np.arctan2(rel[:, 1], rel[:, 0])
-    ring = float(np.mean(np.hypot(rel[:, 0], rel[:, 1])))
-    start, width = angular_gaps(dirs)
-    order = np.argsort(-width, kind="stable")
-    widest = width[order[0]]
-    spots = []
-    for k in order:
-        if width[k] < widest - tolerance:
-            break
-        bisector = start[k] + width[k] / 2.0
-        u = np.array([math.cos(bisector), math.sin(bisector)])
-        radius = _clear_radius(positions, center, u, ring, robot_radius + intimate + SPOT_MARGIN)
-        xy = center + radius * u
-        spots.append([xy[0], xy[1], wrap_angle(bisector + math.pi)])
-    return np.array(spots)
+    return ring.spots(robot_radius, intimate, tolerance)
 
 
-def _clear_radius(
-    positions: np.ndarray, center: np.ndarray, u: np.ndarray, start: float, clearance: float
-) -> float:
-    # Closed form of the smallest r >= start with |c + r u - p_i| >= clearance for every member.
-    radius = max(start, 0.3)
-    rel = positions - center
-    along = rel @ u
-    across2 = np.sum(rel * rel, axis=1) - along**2
-    inside = across2 < clearance**2
-    if np.any(inside):
-        reach = along[inside] + np.sqrt(clearance**2 - across2[inside])
-        radius = max(radius, float(np.max(reach)))
-    return radius
+def describe_group(
+    positions: np.ndarray,
+    body_yaw: np.ndarray,
+    center: np.ndarray,
+    robot_radius: float = 0.25,
+) -> tuple[np.ndarray, str, float]:
+    """``(joining_spots, recognise, ring_radius)`` of one group, the same values as the three
+    calls, from one pass over the members' directions round the centre (a per-frame caller's
+    shortcut: each call alone recomputes them)."""
+    ring = _Ring(positions, center)
+    if ring.n == 0:
+        raise ValueError("a group needs at least one member to have a joining spot")
+    return ring.spots(robot_radius), _shape_name(ring, body_yaw), ring.radius
+
+
+class _Ring:
+    """A group's members round its o-space centre, as the functions above read them: offsets
+    ``rel`` from the centre, their squared lengths, the mean ring radius and the gaps between
+    the members' directions (:func:`fjoin_env.geometry.angular_gaps`), each computed once."""
+
+    def __init__(self, positions: np.ndarray, center: np.ndarray) -> None:
+        self.positions = np.asarray(positions, dtype=float).reshape(-1, 2)
+        self.center = np.asarray(center, dtype=float)
+        self.n = len(self.positions)
+        self.rel = self.positions - self.center
+        if self.n == 0:
+            return
+        self.radius = _mean_distance(self.rel)
+        self.start, self.width = angular_gaps(np.arctan2(self.rel[:, 1], self.rel[:, 0]))
+        self.rel_sq = np.add.reduce(self.rel * self.rel, axis=1)  # np.sum without its wrapper
+
+    def spots(
+        self,
+        robot_radius: float,
+        intimate: float = INTIMATE_SPACE,
+        tolerance: float = JOIN_GAP_TOLERANCE,
+    ) -> np.ndarray:
+        # joining_spots' rule (module docstring); Python floats for the few gaps' scalars.
+        order = np.argsort(-self.width, kind="stable").tolist()
+        start, width = self.start.tolist(), self.width.tolist()
+        widest = width[order[0]]
+        cx, cy = float(self.center[0]), float(self.center[1])
+        spots = []
+        for k in order:
+            if width[k] < widest - tolerance:
+                break
+            bisector = start[k] + width[k] / 2.0
+            u = np.array([math.cos(bisector), math.sin(bisector)])
+            radius = self.clear_radius(u, self.radius, robot_radius + intimate + SPOT_MARGIN)
+            spots.append([cx + radius * u[0], cy + radius * u[1], wrap_angle(bisector + math.pi)])
+        return np.array(spots)
+
+    def clear_radius(self, u: np.ndarray, start: float, clearance: float) -> float:
+        # Closed form of the smallest r >= start with |c + r u - p_i| >= clearance for every
+        # member.
+        radius = max(start, 0.3)
+        along = self.rel @ u
+        across2 = self.rel_sq - along * along
+        inside = across2 < clearance**2
+        if inside.any():
+            reach = along[inside] + np.sqrt(clearance**2 - across2[inside])
+            radius = max(radius, float(reach.max()))
+        return radius
+
+
+def _mean_distance(rel: np.ndarray) -> float:
+    # np.mean's own sum and division (the same number), without its Python wrapper.
+    return float(np.add.reduce(np.hypot(rel[:, 0], rel[:, 1])) / len(rel))
 
 
 def ring_radius(positions: np.ndarray, center: np.ndarray) -> float:
     """Mean distance [m] of members to the o-space centre."""
     rel = np.asarray(positions, dtype=float).reshape(-1, 2) - np.asarray(center, dtype=float)
-    return float(np.mean(np.hypot(rel[:, 0], rel[:, 1])))
+    return _mean_distance(rel)
 
 
 def viewing_angle(kind: str, center: np.ndarray, join_yaw: float, camera_xy: np.ndarray) -> float:
@@ -283,21 +322,22 @@ def recognise(positions: np.ndarray, body_yaw: np.ndarray, center: np.ndarray) -
     side-by-side, about square: L-shaped); larger groups by how much of the ring they leave
     open (widest gap) and how even the other gaps are.
     """
-    positions = np.asarray(positions, dtype=float).reshape(-1, 2)
-    n = len(positions)
+    n = len(np.asarray(positions, dtype=float).reshape(-1, 2))
     if n < 2:
         return OTHER
-    yaw = np.asarray(body_yaw, dtype=float)
     if n == 2:
-        between = abs(math.degrees(wrap_angle(float(yaw[0] - yaw[1]))))
-        if between >= 135.0:
-            return "face-to-face"
-        if between <= 45.0:
-            return "side-by-side"
-        return "L-shaped"
-    rel = positions - np.asarray(center, dtype=float)
-    _, width = angular_gaps(np.arctan2(rel[:, 1], rel[:, 0]))
-    widest = math.degrees(float(np.max(width)))
+        return _shape_name_of_pair(body_yaw)
+    return _shape_name(_Ring(positions, center), body_yaw)
+
+
+def _shape_name(ring: _Ring, body_yaw: np.ndarray) -> str:
+    # recognise's rule for the members of ``ring``.
+    n = ring.n
+    if n < 2:
+        return OTHER
+    if n == 2:
+        return _shape_name_of_pair(body_yaw)
+    widest = math.degrees(float(np.maximum.reduce(ring.width)))
     if n == 3:
         return "triangle" if widest <= 170.0 else "semicircle"
     if widest >= 150.0 and n <= 6:
@@ -305,3 +345,13 @@ def recognise(positions: np.ndarray, body_yaw: np.ndarray, center: np.ndarray) -
     if widest < 150.0 and n <= 8:
         return "circle"
     return OTHER
+
+
+def _shape_name_of_pair(body_yaw: np.ndarray) -> str:
+    yaw = np.asarray(body_yaw, dtype=float)
+    between = abs(math.degrees(wrap_angle(float(yaw[0] - yaw[1]))))
+    if between >= 135.0:
+        return "face-to-face"
+    if between <= 45.0:
+        return "side-by-side"
+    return "L-shaped"

@@ -62,13 +62,17 @@ def angular_gaps(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     Returns ``(start, width)``: for each gap, the direction [rad] where it starts (a sorted
     member direction) and its angular width [rad] counter-clockwise to the next direction.
-    Widths sum to 2*pi. A single direction leaves one gap of 2*pi.
+    Widths sum to 2*pi. A single direction leaves one gap of 2*pi. ``angles`` is read as a
+    flat list of directions.
     """
-    ordered = np.sort(np.mod(np.asarray(angles, dtype=float), TWO_PI))
+    ordered = np.sort(np.mod(np.asarray(angles, dtype=float).reshape(-1), TWO_PI))
     if ordered.size == 0:
         raise ValueError("angular_gaps needs at least one direction")
-    nxt = np.roll(ordered, -1)
-    width = np.mod(nxt - ordered, TWO_PI)
     if ordered.size == 1:
-        width = np.array([TWO_PI])
-    return ordered, width
+        return ordered, np.array([TWO_PI])
+    # Each direction's successor round the circle (np.roll(ordered, -1), whose Python
+    # wrapper costs more than the arithmetic on a group's few directions).
+    nxt = np.empty_like(ordered)
+    nxt[:-1] = ordered[1:]
+    nxt[-1] = ordered[0]
+    return ordered, np.mod(nxt - ordered, TWO_PI)

@@ -37,14 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from fjoin_env.formations import (
-    PAPER_FORMATIONS,
-    joining_spots,
-    recognise,
-    ring_radius,
-    viewing_angle,
-    viewing_bin,
-)
+from fjoin_env.formations import PAPER_FORMATIONS, describe_group, viewing_angle, viewing_bin
 from fjoin_env.frames import CameraIntrinsics, EgoFrame
 from perception.classifiers import split_joint_label
 from perception.features import Group
@@ -211,8 +204,8 @@ class Perceiver:
         # np.mean's own sum and division, without its Python wrapper (the same number).
         confidence = float(np.add.reduce(np.array([people[m].confidence for m in members])))
         confidence /= len(members)
-        spots = joining_spots(xy, center, robot_radius=self.robot_radius)
-        formation = recognise(xy, yaw, center)
+        # joining_spots, recognise and ring_radius, sharing their work on the members' ring.
+        spots, formation, radius = describe_group(xy, yaw, center, self.robot_radius)
         methods = {"grouping": grouping, "formation": "geometry", "view_angle": "geometry"}
         formation_confidence = confidence
         widest = math.atan2(spots[0, 1] - center[1], spots[0, 0] - center[0])
@@ -225,7 +218,7 @@ class Perceiver:
         return GroupSeen(
             members,
             center,
-            ring_radius(xy, center),
+            radius,
             spots,
             formation,
             formation_confidence,

@@ -126,3 +126,77 @@ def test_recognise_names_generated_formations(kind):
         pos, yaw = F.generate(kind, np.zeros(2), rng.uniform(-3, 3), rng)
         hits += F.recognise(pos, yaw, np.zeros(2)) == kind
     assert hits >= 18
+
+
+def _reference_gaps(angles):
+    # angular_gaps as first written (np.roll): the fast version must give the same bits.
+    ordered = np.sort(np.mod(np.asarray(angles, dtype=float), 2 * math.pi))
+    width = np.mod(np.roll(ordered, -1) - ordered, 2 * math.pi)
+    return ordered, (np.array([2 * math.pi]) if ordered.size == 1 else width)
+
+
+def _reference_spots(positions, center, robot_radius, tolerance):
+    # joining_spots as first written, one numpy call after another (bitwise reference).
+    positions = np.asarray(positions, dtype=float).reshape(-1, 2)
+    rel = positions - center
+    ring = float(np.mean(np.hypot(rel[:, 0], rel[:, 1])))
+    start, width = _reference_gaps(np.arctan2(rel[:, 1], rel[:, 0]))
+    order = np.argsort(-width, kind="stable")
+    clearance = robot_radius + F.INTIMATE_SPACE + F.SPOT_MARGIN
+    spots = []
+    for k in order:
+        if width[k] < width[order[0]] - tolerance:
+            break
+        bisector = start[k] + width[k] / 2.0
+        u = np.array([math.cos(bisector), math.sin(bisector)])
+        radius = max(ring, 0.3)
+        along = rel @ u
+        across2 = np.sum(rel * rel, axis=1) - along**2
+        inside = across2 < clearance**2
+        if np.any(inside):
+            reach = along[inside] + np.sqrt(clearance**2 - across2[inside])
+            radius = max(radius, float(np.max(reach)))
+        xy = center + radius * u
+        spots.append([xy[0], xy[1], F.wrap_angle(bisector + math.pi)])
+    return np.array(spots)
+
+
+def _random_groups(n_groups, seed=0):
+    rng = np.random.default_rng(seed)
+    for trial in range(n_groups):
+        if trial % 2:
+            kind = F.FORMATIONS[trial % len(F.FORMATIONS)]
+            pos, yaw = F.generate(kind, rng.normal(size=2) * 3, rng.uniform(-4, 4), rng)
+        else:  # arbitrary arrangements, some with members on the same spot or direction
+            n = int(rng.integers(1, 8))
+            pos = np.round(rng.normal(size=(n, 2)), 1 if trial % 4 else 3)
+            yaw = rng.uniform(-4, 4, n)
+        center = pos.mean(axis=0) + rng.normal(size=2) * 0.2
+        yield pos, yaw, center
+
+
+def test_angular_gaps_match_the_rolled_reference_bitwise():
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 3, 5, 8):
+        for _ in range(50):
+            angles = rng.uniform(-10, 10, n)
+            for got, want in zip(angular_gaps(angles), _reference_gaps(angles), strict=True):
+                assert got.tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("tolerance", [F.JOIN_GAP_TOLERANCE, math.pi, 0.0])
+def test_joining_spots_match_the_reference_bitwise(tolerance):
+    for pos, _, center in _random_groups(300):
+        got = F.joining_spots(pos, center, robot_radius=0.3, tolerance=tolerance)
+        want = _reference_spots(pos, center, 0.3, tolerance)
+        assert got.shape == want.shape and got.tobytes() == want.tobytes()
+
+
+def test_describe_group_is_the_three_calls_in_one():
+    for pos, yaw, center in _random_groups(300, seed=1):
+        spots, kind, radius = F.describe_group(pos, yaw, center, robot_radius=0.2)
+        assert spots.tobytes() == F.joining_spots(pos, center, robot_radius=0.2).tobytes()
+        assert kind == F.recognise(pos, yaw, center)
+        assert radius == F.ring_radius(pos, center)
+    with pytest.raises(ValueError, match="at least one member"):
+        F.describe_group(np.zeros((0, 2)), np.zeros(0), np.zeros(2))
