@@ -57,6 +57,7 @@ from perception.features import GroupLike, PoseFeatures, as_groups, mirror_group
 DEFAULT_C_GRID: tuple[float, ...] = (1.0, 10.0, 100.0)
 DEFAULT_GAMMA_GRID: tuple[float, ...] = (0.3, 1.0, 3.0)  # x 1 / n_features
 JOINT_SEPARATOR = "/"
+_all = np.logical_and.reduce  # ndarray.all without its Python wrapper (per-frame calls)
 MIRRORS: tuple[str, ...] = ("formation", "angle", "joint")  # what the labels say
 
 
@@ -381,19 +382,19 @@ class CompiledRBF:
         # The float64 roundings of the distances in either computation (a few operations on
         # terms up to |z|^2 + |s|^2 + 2 |z| |s|, and the n-term |z|^2), generously.
         self.d2_rounding = (2 * n + 16) * u64
-        # Pair p's two values (share, the bound's sum) from a class sums row of 2 (k - 1):
-        # part q of class c, coefficient row r, sits at c 2 (k - 1) + q (k - 1) + r.
-        k = self.n_classes
-        rows = np.arange(2)[:, None] * (k - 1)
-        self.pair_first = (self.first * 2 * (k - 1) + self.second - 1)[None, :] + rows
-        self.pair_second = (self.second * 2 * (k - 1) + self.first)[None, :] + rows
         # The bound's sum over each class's support vectors, sum |a| |s| K, as a float32
         # product (half the bytes; BOUND_GROWTH covers its rounding); sum |a| K is at most
         # that over the smallest |s|.
         norm = np.concatenate([norms, [0.0]])[self.padded_index]
-        self.bound_coef32 = np.ascontiguousarray(
-            np.abs(self.class_coef) * norm[:, None, :], dtype=np.float32
-        )
+        weights = np.abs(self.class_coef) * norm[:, None, :]
+        self.bound_coef32 = np.ascontiguousarray(weights, dtype=np.float32)
+        # The same sums with every kernel value at its largest, 1 (the float32 pass clips the
+        # exponent at 0), per pair: a constant bound, looser, that most samples clear already
+        # (98 and 91 % of the formation and angle SVMs' rendered groups), so that the
+        # per-sample sums are only formed when it is not enough. BOUND_GROWTH covers the
+        # rounding of these float64 sums of positive terms as well.
+        whole = np.add.reduce(weights, axis=2).reshape(-1)
+        self.bound_at_one = whole[self.from_first] + whole[self.from_second]
         self.inverse_norm_min = 1.0 / float(norms.min())
         self.intercept_slack = self.SHARE_SLACK * np.abs(self.intercept) + self.BOUND_FLOOR
 
@@ -422,20 +423,9 @@ class CompiledRBF:
         np.exp(exponent, out=exponent)
         kernel[-1] = 0.0
         padded = kernel[self.padded_index]  # (k, width)
-        k = self.n_classes
-        # Each class's share of every coefficient row (as _decision's) and its bound sum side
-        # by side: (k, 2 (k - 1)); then every pair's two values at once.
-        sums = np.concatenate(
-            [
-                np.matmul(self.class_coef, padded[..., None]).reshape(k, k - 1),
-                np.matmul(self.bound_coef32, padded.astype(np.float32)[..., None]).reshape(
-                    k, k - 1
-                ),
-            ],
-            axis=1,
-        ).reshape(-1)
-        pair = sums[self.pair_first] + sums[self.pair_second]  # (2, n_pairs)
-        decision = pair[0] + self.intercept
+        # Each class's share of every coefficient row (as _decision's), then every pair's.
+        share = np.matmul(self.class_coef, padded[..., None]).reshape(-1)
+        decision = share[self.from_first] + share[self.from_second] + self.intercept
         # |d2' - d2| <= slope |z| |s| + slack; |K' - K| <= K' expm1(gamma |d2' - d2|)
         # <= K' y exp(y_max) for y = gamma |d2' - d2|; the float32 sum grows by BOUND_GROWTH;
         # the terms in sum |a| K (slack, SHARE_SLACK) read it as sum |a| |s| K / min |s|.
@@ -445,11 +435,16 @@ class CompiledRBF:
         per_weighted = grow * self.d2_slope * z_norm + self.inverse_norm_min * (
             grow * slack + self.SHARE_SLACK * self.BOUND_GROWTH
         )
-        bound = pair[1] * per_weighted + self.intercept_slack
-        if not np.logical_and.reduce(np.abs(decision) > bound):  # NaN: not certain either
-            return None
+        margin = np.abs(decision)  # a NaN is never certain: every comparison with it is False
+        if not _all(margin > self.bound_at_one * per_weighted + self.intercept_slack):
+            # The constant bound is not enough: the per-sample one, sum |a| |s| K'.
+            weighted = np.matmul(self.bound_coef32, padded.astype(np.float32)[..., None])
+            weighted = weighted.reshape(-1).astype(np.float64)
+            bound = weighted[self.from_first] + weighted[self.from_second]
+            if not _all(margin > bound * per_weighted + self.intercept_slack):
+                return None
         winner = np.where(decision > 0.0, self.first, self.second)
-        return int(np.bincount(winner, minlength=k).argmax())
+        return int(np.bincount(winner, minlength=self.n_classes).argmax())
 
     def decision_ovo(self, X: np.ndarray) -> np.ndarray:
         """libsvm's one-vs-one decision values ``(n, n_pairs)`` of raw (unscaled) features."""

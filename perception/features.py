@@ -196,7 +196,8 @@ def as_groups(items: Iterable[GroupLike], image_size: tuple[int, int] | None = N
 # The per-frame path (the Perceiver) runs these on a handful of poses, where each numpy call's
 # overhead outweighs its arithmetic: reductions are called as ufunc methods (``np.add.reduce``
 # is ``ndarray.sum`` without its Python wrapper) and index lists are arrays made once.
-_add, _max, _min, _any = np.add.reduce, np.maximum.reduce, np.minimum.reduce, np.logical_or.reduce
+_add, _max, _min = np.add.reduce, np.maximum.reduce, np.minimum.reduce
+_any, _all = np.logical_or.reduce, np.logical_and.reduce
 
 
 def clean_keypoints(keypoints: np.ndarray) -> np.ndarray:
@@ -863,8 +864,10 @@ def pose_geometry(
 
 def _finite_ground(ground: np.ndarray) -> np.ndarray:
     # NaN positions (nothing scored) at 0, as np.nan_to_num(nan=0.0) ...
+    if _all(np.isfinite(ground), axis=None):
+        return ground  # the usual case: nothing to replace
     ground = np.where(np.isnan(ground), 0.0, ground)
-    if not np.logical_and.reduce(np.isfinite(ground), axis=None):
+    if not _all(np.isfinite(ground), axis=None):
         ground = np.nan_to_num(ground)  # ... which also clamps infinities
     return ground
 
@@ -1142,7 +1145,7 @@ class GroundRegressor(RegressorMixin, BaseEstimator):
 
     def _check_size(self, image_size: tuple[int, int] | None) -> None:
         _fitted(self, "mlp_")
-        if image_size is not None and tuple(int(v) for v in image_size) != self._size():
+        if image_size is not None and (int(image_size[0]), int(image_size[1])) != self._size():
             raise ValueError(
                 f"this GroundRegressor was trained on {self._size()} images, "
                 f"not {tuple(image_size)}"
@@ -1150,10 +1153,15 @@ class GroundRegressor(RegressorMixin, BaseEstimator):
 
     def _from_encoding(self, encoded: np.ndarray, kp: np.ndarray) -> np.ndarray:
         out = _mlp_forward(self.scaler_, self.mlp_, encoded)
-        xy = np.exp(out[:, 0:1]) * np.column_stack([np.cos(out[:, 1]), np.sin(out[:, 1])])
+        # exp(log range) times (cos, sin)(bearing), written into one array (np.column_stack's
+        # wrapper costs more than the products for a few people).
+        xy = np.empty((len(out), 2))
+        xy[:, 0] = np.cos(out[:, 1])
+        xy[:, 1] = np.sin(out[:, 1])
+        xy *= np.exp(out[:, 0:1])
         seen = _any(kp[..., 2] > 0.0, axis=1)  # a NaN score is not > 0 either
-        return np.where(seen[:, None], xy, np.nan)
+        return xy if _all(seen, axis=None) else np.where(seen[:, None], xy, np.nan)
 
     def _size(self) -> tuple[int, int]:
-        width, height = (int(v) for v in self.image_size)
-        return width, height
+        width, height = self.image_size
+        return int(width), int(height)

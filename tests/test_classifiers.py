@@ -214,6 +214,38 @@ def test_one_sample_float32_pass_gives_the_float64_class(name) -> None:
     assert len(set(reference.tolist())) >= 2
 
 
+@pytest.mark.parametrize("name", ["formation", "angle"])
+def test_constant_bound_tier_only_adds_certain_samples_of_the_float64_class(name) -> None:
+    # The float32 pass first tries the constant bound (every kernel value at 1), then the
+    # per-sample one: certain wherever the per-sample bound alone was, and always the float64
+    # vote's class.
+    import copy
+
+    from perception.perceiver import default_models_dir, load_models
+
+    compiled = load_models(default_models_dir())[name].compiled()
+    sv = compiled.support_vectors_t.T
+    rng = np.random.default_rng(4)
+    a, b = rng.integers(0, len(sv), (2, 300))
+    t = rng.uniform(0.0, 1.0, (300, 1))
+    Z = np.vstack(
+        [(1.0 - t) * sv[a] + t * sv[b], sv[a[:50]], rng.normal(0.0, 1.0, (50, sv.shape[1]))]
+    )
+    reference = compiled._vote(compiled._decision(Z))
+    per_sample_only = copy.copy(compiled)
+    per_sample_only.bound_at_one = np.full_like(compiled.bound_at_one, np.inf)
+    constant_only = copy.copy(compiled)
+    constant_only.bound_coef32 = np.full_like(compiled.bound_coef32, np.inf)
+    both = [compiled._certain_index(z) for z in Z]
+    fine = [per_sample_only._certain_index(z) for z in Z]
+    coarse = [constant_only._certain_index(z) for z in Z]
+    for got, want, f, c in zip(both, reference.tolist(), fine, coarse, strict=True):
+        assert got in (None, want)
+        assert (got is None) == (f is None and c is None)
+    assert sum(c is not None for c in coarse) >= len(Z) // 2  # the constant bound decides most
+    assert any(c is None and f is not None for c, f in zip(coarse, fine, strict=True))
+
+
 def test_float64_support_vectors_skip_the_float32_pass(views) -> None:
     groups, kinds, _ = views
     clf = SVMClassifier(calibrate=False, **SMALL).fit(groups, kinds)
