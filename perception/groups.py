@@ -822,6 +822,13 @@ class AffinityModel:
     of the previous smoothed facing. ``bias``, ``memory`` and ``member_threshold`` are chosen
     on the fitting frames; ``tuned_on`` names those frames, ``auxiliary`` the frames of other
     datasets the two regressions also learned from (weighted down; never the reported ones).
+
+    Frames whose orientations are quantised (:func:`orientation_quantum` finds a lattice) may
+    have weights of their own: ``quantised_coef`` and ``quantised_intercept`` (and the
+    ``member_`` pair) are *added* to the standardised coefficients and intercept on such
+    frames. They are fitted jointly with the shared weights and L2-shrunk towards zero, so
+    they hold only what quantised data say differently (an orientation known to a quadrant
+    is different evidence from a measured one). Empty: one set of weights for all frames.
     """
 
     mean: tuple[float, ...]
@@ -838,6 +845,10 @@ class AffinityModel:
     facing_memory: float = 0.5
     tuned_on: tuple[str, ...] = ()
     auxiliary: tuple[str, ...] = ()
+    quantised_coef: tuple[float, ...] = ()
+    quantised_intercept: float = 0.0
+    member_quantised_coef: tuple[float, ...] = ()
+    member_quantised_intercept: float = 0.0
 
     def __post_init__(self) -> None:
         for names, prefix in ((FEATURE_NAMES, ""), (MEMBER_FEATURE_NAMES, "member_")):
@@ -850,16 +861,34 @@ class AffinityModel:
                 )
             if not all(s > 0 for s in getattr(self, prefix + "scale")):
                 raise ValueError(f"AffinityModel.{prefix}scale values must be > 0")
+            quantised = len(getattr(self, prefix + "quantised_coef"))
+            if quantised not in (0, len(names)):
+                raise ValueError(
+                    f"AffinityModel.{prefix}quantised_coef needs {len(names)} values or none, "
+                    f"got {quantised}"
+                )
         if not (0.0 <= self.memory < 1.0 and 0.0 <= self.facing_memory < 1.0):
             raise ValueError("AffinityModel.memory and facing_memory must be in [0, 1)")
-        # Raw-feature weights (standardisation folded in): one product per evaluation.
-        pair_w = np.asarray(self.coef) / np.asarray(self.scale)
-        member_w = np.asarray(self.member_coef) / np.asarray(self.member_scale)
-        member_b = self.member_intercept - float(np.asarray(self.member_mean) @ member_w)
-        object.__setattr__(self, "_pair_w", pair_w)
-        object.__setattr__(self, "_pair_b", self.intercept - float(np.asarray(self.mean) @ pair_w))
-        object.__setattr__(self, "_member_w", member_w)
-        object.__setattr__(self, "_member_b", member_b)
+        # Raw-feature weights (standardisation folded in): one product per evaluation; index
+        # 0 for frames with continuous orientations, 1 for quantised ones.
+        for prefix in ("pair_", "member_"):
+            key = "" if prefix == "pair_" else "member_"
+            mean = np.asarray(getattr(self, key + "mean"))
+            scale = np.asarray(getattr(self, key + "scale"))
+            coef = np.asarray(getattr(self, key + "coef"))
+            intercept = getattr(self, key + "intercept")
+            extra = getattr(self, key + "quantised_coef")
+            weights = [coef / scale]
+            biases = [intercept - float(mean @ weights[0])]
+            if extra:
+                weights.append((coef + np.asarray(extra)) / scale)
+                q_intercept = intercept + getattr(self, key + "quantised_intercept")
+                biases.append(q_intercept - float(mean @ weights[1]))
+            else:
+                weights.append(weights[0])
+                biases.append(biases[0])
+            object.__setattr__(self, f"_{prefix}weights", tuple(weights))
+            object.__setattr__(self, f"_{prefix}biases", tuple(biases))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> AffinityModel:
@@ -867,27 +896,34 @@ class AffinityModel:
         fields = dict(data)
         for key in ("mean", "scale", "coef", "member_mean", "member_scale", "member_coef"):
             fields[key] = tuple(fields.get(key, ()))
+        for key in ("quantised_coef", "member_quantised_coef"):
+            fields[key] = tuple(fields.get(key, ()))
         fields["tuned_on"] = tuple(fields.get("tuned_on", ()))
         fields["auxiliary"] = tuple(fields.get("auxiliary", ()))
-        fields.pop("objective", None)
+        for key in ("objective", "fit_options", "inner_validation"):  # provenance only
+            fields.pop(key, None)
         return cls(**fields)
 
     def as_dict(self) -> dict[str, Any]:
         """The plain dict :meth:`from_dict` reads (what ``AFFINITY`` stores)."""
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 
-    def logits(self, features: np.ndarray) -> np.ndarray:
-        """Pair logits (without ``bias``) of pair features ``(P, k)``."""
-        return features @ self._pair_w + self._pair_b  # type: ignore[attr-defined]
+    def logits(self, features: np.ndarray, quantised: bool = False) -> np.ndarray:
+        """Pair logits (without ``bias``) of pair features ``(P, k)``; ``quantised``: the
+        frame's orientations are quantised (its own weights, when the model has them)."""
+        q = int(bool(quantised))
+        return features @ self._pair_weights[q] + self._pair_biases[q]  # type: ignore[attr-defined]
 
-    def member_logits(self, features: np.ndarray) -> np.ndarray:
+    def member_logits(self, features: np.ndarray, quantised: bool = False) -> np.ndarray:
         """Membership logits of member features ``(..., k)``."""
-        return features @ self._member_w + self._member_b  # type: ignore[attr-defined]
+        q = int(bool(quantised))
+        return features @ self._member_weights[q] + self._member_biases[q]  # type: ignore[attr-defined]
 
-    def member_logits_rows(self, rows: np.ndarray) -> np.ndarray:
+    def member_logits_rows(self, rows: np.ndarray, quantised: bool = False) -> np.ndarray:
         """Membership logits of member features given as rows ``(k, ...)``."""
-        flat = self._member_w @ rows.reshape(len(rows), -1)  # type: ignore[attr-defined]
-        return flat.reshape(rows.shape[1:]) + self._member_b  # type: ignore[attr-defined]
+        q = int(bool(quantised))
+        flat = self._member_weights[q] @ rows.reshape(len(rows), -1)  # type: ignore[attr-defined]
+        return flat.reshape(rows.shape[1:]) + self._member_biases[q]  # type: ignore[attr-defined]
 
 
 # -- correlation clustering ----------------------------------------------------------------
@@ -1226,7 +1262,7 @@ def _affinity_groups(
         rows, ring = _member_rows(
             z, fc, fc_slow, dead, centres, every, logits, delta, weight, size, logits_inf
         )
-        scores = model.member_logits_rows(rows)
+        scores = model.member_logits_rows(rows, dead > 0.0)
         return scores[:g], every[g:], scores[g:], centres[:g], ring[:g]
 
     scores: tuple[np.ndarray, ...] | None = None
@@ -1293,7 +1329,8 @@ def _detect_affinity(
     f = np.exp(1j * theta)
     f_slow = f if theta_slow is None else np.exp(1j * theta_slow)
     pairs, rows, delta = _pair_rows(z, f, quantum, None if theta_slow is None else f_slow)
-    w = model._pair_w @ rows + model._pair_b  # type: ignore[attr-defined]
+    q = int(quantum > 0.0)
+    w = model._pair_weights[q] @ rows + model._pair_biases[q]  # type: ignore[attr-defined]
     if previous_logits is not None and model.memory > 0:
         before = previous_logits.take(pairs.flat)
         w = np.where(np.isfinite(before), model.memory * before + (1.0 - model.memory) * w, w)

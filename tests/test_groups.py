@@ -36,7 +36,16 @@ from perception.groups import (
     ospace_centers,
     pair_features,
 )
-from train.groups_eval import gcff_labels, main
+from train.groups_eval import (
+    OPTION_GRID,
+    FitOptions,
+    Split,
+    _weighted_logistic,
+    gcff_labels,
+    inner_halves,
+    main,
+    select_options,
+)
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "groups"
 
@@ -515,7 +524,7 @@ def reference_detect(xy, theta, model, theta_slow=None):
     logits = np.zeros((n, n))
     if n >= 2:
         i, j = np.triu_indices(n, 1)
-        w = model.logits(reference_pair_features(xy, theta, quantum, theta_slow))
+        w = model.logits(reference_pair_features(xy, theta, quantum, theta_slow), quantum > 0)
         logits[i, j] = logits[j, i] = w
     biased = logits + model.bias
     np.fill_diagonal(biased, 0.0)
@@ -524,7 +533,7 @@ def reference_detect(xy, theta, model, theta_slow=None):
     def scores(group):
         center = ospace_center(xy[group], theta[group])
         f = reference_member_features(xy, theta, slow, dead, center, group, logits)
-        return model.member_logits(f)
+        return model.member_logits(f, dead > 0)
 
     for _ in range(MEMBER_ITERATIONS):
         if not groups:
@@ -698,3 +707,103 @@ def test_detect_is_fast():
         detect(xy[:, 0], xy[:, 1], yaw)
         times.append(time.thread_time() - start)
     assert float(np.median(times)) < 1e-3
+
+
+def with_quantised_weights(model: AffinityModel, seed: int = 3) -> AffinityModel:
+    """``model`` with random weights of its own for quantised frames."""
+    rng = np.random.default_rng(seed)
+    return AffinityModel(
+        **{
+            **model.as_dict(),
+            "quantised_coef": tuple(rng.normal(0.0, 0.5, len(model.coef))),
+            "quantised_intercept": -0.7,
+            "member_quantised_coef": tuple(rng.normal(0.0, 0.5, len(model.member_coef))),
+            "member_quantised_intercept": 0.4,
+        }
+    )
+
+
+def test_quantised_weights_apply_to_quantised_frames_only():
+    plain = default_affinity()
+    model = with_quantised_weights(plain)
+    xy, theta = two_groups_side_by_side()
+    continuous = theta + 0.05
+    quantised = np.round(theta / (math.pi / 2)) * (math.pi / 2)
+    assert orientation_quantum(continuous) == 0.0 and orientation_quantum(quantised) > 0.0
+    _, _, f = pair_features(xy, continuous, 0.0)
+    np.testing.assert_array_equal(model.logits(f), plain.logits(f))
+    _, _, f = pair_features(xy, quantised, orientation_quantum(quantised))
+    assert not np.allclose(model.logits(f, True), plain.logits(f, True))
+    np.testing.assert_array_equal(model.logits(f, False), plain.logits(f, False))
+    # detect() picks the quantised weights exactly as the plain reference does.
+    for angles in (continuous, quantised):
+        assert_same_as_reference(xy, angles, model)
+    frames = recorded_frames(step=10) if DATA.is_dir() else []
+    for xy, theta in frames:
+        assert_same_as_reference(xy, theta, model)
+    with pytest.raises(ValueError, match="quantised_coef needs"):
+        AffinityModel(**{**plain.as_dict(), "quantised_coef": (1.0, 2.0)})
+
+
+def test_weighted_logistic_fits_a_quantised_block_only_when_asked_and_needed():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, 3))
+    flags = np.arange(400) % 2 == 0
+    # The label depends on feature 0 on continuous samples, on feature 1 on quantised ones.
+    y = np.where(flags, x[:, 1] > 0, x[:, 0] > 0).astype(int)
+    ones = np.ones(400)
+    shared = _weighted_logistic([(x, y, 1.0, flags, ones)])
+    assert shared.quantised_coef is None
+    none_quantised = _weighted_logistic([(x, y, 1.0, np.zeros(400, bool), ones)], 1.0, True)
+    assert none_quantised.quantised_coef is None
+    own = _weighted_logistic([(x, y, 1.0, flags, ones)], 1.0, True)
+    assert own.quantised_coef is not None and len(own.quantised_coef) == 3
+    # Continuous: feature 0 decides; quantised: the added block moves the weight to feature 1.
+    assert own.coef[0] > abs(own.coef[1])
+    quantised_coef = own.coef + own.quantised_coef
+    assert quantised_coef[1] > abs(quantised_coef[0])
+    # Relative weights: a part's samples share its total weight in proportion.
+    a = _weighted_logistic([(x, y, 1.0, flags, ones)])
+    b = _weighted_logistic([(x, y, 1.0, flags, 5.0 * ones)])
+    np.testing.assert_allclose(a.coef, b.coef)
+
+
+def test_inner_halves_cut_every_split_in_two():
+    rec_a, rec_b = object(), object()
+    splits = [Split(rec_a, 0, 22), Split(rec_b, 37, 74)]  # type: ignore[arg-type]
+    first, second = inner_halves(splits, "first"), inner_halves(splits, "second")
+    assert [(s.start, s.stop) for s in first] == [(0, 11), (37, 55)]
+    assert [(s.start, s.stop) for s in second] == [(11, 22), (55, 74)]
+    assert [s.recording for s in second] == [rec_a, rec_b]
+    with pytest.raises(ValueError, match="part must be one of"):
+        inner_halves(splits, "third")
+
+
+@pytest.mark.skipif(not (DATA / "Synth").is_dir(), reason="shared recorded data not present")
+def test_select_options_judges_on_the_fitting_frames_and_keeps_the_first_of_equals():
+    rec = load_recording(DATA / "Synth" / "Synth.json")
+    tuning = {"Synth": [Split(rec, 0, 30)]}
+    default = FitOptions()
+    assert OPTION_GRID[0] == default and len(set(OPTION_GRID)) == len(OPTION_GRID)
+    chosen, value = select_options(tuning, None, (default, FitOptions(logistic_c=0.1)))
+    assert chosen in (default, FitOptions(logistic_c=0.1)) and 0.0 <= value <= 1.0
+    # Equal settings score the same: the first stays.
+    chosen, _ = select_options(tuning, None, (default, FitOptions()))
+    assert chosen is default
+
+
+def test_inner_select_needs_a_cv_plan(tmp_path, capsys):
+    path = write_sequence(tmp_path / "tiny.json", [good_frame(0), good_frame(1)])
+    code = main([str(path), "--tune", "all", "--inner-select", "default"])
+    assert code == 2
+    assert "--inner-select" in capsys.readouterr().err
+
+
+def test_stored_inner_selection_says_what_it_chose():
+    # CoffeeBreak's cv fits chose their settings by inner validation (docs/groups.md).
+    chosen = [e for folds in AFFINITY["cv"].values() for e in folds.values() if "fit_options" in e]
+    assert len(chosen) >= 2
+    for entry in chosen:
+        assert FitOptions(**entry["fit_options"]) in OPTION_GRID
+        assert 0.0 <= entry["inner_validation"] <= 1.0
+        assert AffinityModel.from_dict(entry).tuned_on == tuple(entry["tuned_on"])

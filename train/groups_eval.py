@@ -24,6 +24,9 @@ Honesty: a parameter tuned on a dataset never reports that dataset's frames. ``-
 * ``released`` (gcff): each sequence's own released GCFF settings, which were chosen on that
   very sequence; in-sample, and flagged so in ``tuned_on``. These give the README's figures.
 
+``--tune cv-first --inner-select NAME`` also chooses dataset NAME's fit settings
+(:data:`OPTION_GRID`) by an inner validation on its fitting frames (:func:`select_options`).
+
 ``--json`` prints one object: ``{"method", "protocol", "datasets": {NAME: {"T2/3": {"precision",
 "recall", "f1"}, "T1": {...}, "n_frames", "tuned_on": [{"reported", "tuned_on", "auxiliary"}],
 "gcff", "beats_gcff", "ms_per_frame"}}}``. ``--tune PLAN`` fits instead of reporting and prints
@@ -308,6 +311,17 @@ LOGISTIC_C = 1.0  # inverse L2 strength of the logistic regressions: sklearn's d
 AUXILIARY_SHARE = 0.5  # share of the fitting weight the other datasets get in a cv fit
 
 
+@dataclass(frozen=True)
+class FitOptions:
+    """Settings of one affinity fit that are not weights (the defaults: the module constants)."""
+
+    auxiliary_share: float = AUXILIARY_SHARE  # share of the fitting weight of other datasets
+    logistic_c: float = LOGISTIC_C  # inverse L2 strength of both logistic regressions
+    facing_memory: float = FACING_MEMORY  # smoothed-facing weight of the tracker's follower
+    quantised_weights: bool = False  # fit weights of their own for quantised-orientation frames
+    frame_weighting: bool = False  # every frame weighs the same (else every sample)
+
+
 @dataclass
 class FrameSample:
     """One frame as the tracker sees it, with its annotation, for fitting."""
@@ -328,10 +342,12 @@ class FrameSample:
     group_mask: np.ndarray  # (G, n) observed members of each annotated group of 2 or more
 
 
-def frame_samples(split: Split, scale: float | None = None) -> list[FrameSample]:
+def frame_samples(
+    split: Split, scale: float | None = None, facing_memory: float = FACING_MEMORY
+) -> list[FrameSample]:
     """The split's frames as the tracker sees them (same follower, features, units)."""
     unit = scale if scale else metres_per_unit(split.recording.units)
-    follower = PersonFollower(FACING_MEMORY, GroupParams().match_gate)
+    follower = PersonFollower(facing_memory, GroupParams().match_gate)
     out = []
     for fr in split.frames:
         xy = fr.xy * unit
@@ -369,7 +385,7 @@ def smoothed_logits(stream: Sequence[FrameSample], model: AffinityModel, memory:
     """Each frame's pair logits with the tracker's moving average (weight ``memory``)."""
     out, previous = [], None
     for fs in stream:
-        w = model.logits(fs.features)
+        w = model.logits(fs.features, fs.dead > 0.0)
         if previous is not None and memory > 0:
             n = len(fs.ids)
             before = np.full((n, n), np.nan)
@@ -410,56 +426,99 @@ def stream_groups(
 
 def _member_samples(
     stream: Sequence[FrameSample], model: AffinityModel
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Membership features of everyone for every annotated group (its o-space centre as the
-    recorded scenes place it), and labels (1: a member)."""
-    features, labels = [], []
+    recorded scenes place it), labels (1: a member), whether the sample's frame has
+    quantised orientations and how many samples its frame gave."""
+    features, labels, quantised, per_frame = [], [], [], []
     for fs in stream:
         if len(fs.group_mask) == 0:
             continue
         n = len(fs.ids)
         w = np.zeros((n, n))
-        w[fs.i, fs.j] = w[fs.j, fs.i] = model.logits(fs.features)
+        w[fs.i, fs.j] = w[fs.j, fs.i] = model.logits(fs.features, fs.dead > 0.0)
         xy_facing = np.stack([fs.f.real, fs.f.imag], axis=1)
         slow_facing = np.stack([fs.f_slow.real, fs.f_slow.imag], axis=1)
         centers, _ = ospace_centers(fs.xy, xy_facing, fs.group_mask)
         f = member_features(fs.xy, xy_facing, slow_facing, fs.dead, centers, fs.group_mask, w)
         features.append(f.reshape(-1, f.shape[-1]))
         labels.append(fs.group_mask.reshape(-1))
+        quantised.append(np.full(fs.group_mask.size, fs.dead > 0.0))
+        per_frame.append(np.full(fs.group_mask.size, float(fs.group_mask.size)))
     if not features:
-        return np.zeros((0, len(MEMBER_FEATURE_NAMES))), np.zeros(0)
-    return np.concatenate(features), np.concatenate(labels).astype(int)
+        empty = np.zeros(0)
+        return np.zeros((0, len(MEMBER_FEATURE_NAMES))), empty, empty.astype(bool), empty
+    return (
+        np.concatenate(features),
+        np.concatenate(labels).astype(int),
+        np.concatenate(quantised),
+        np.concatenate(per_frame),
+    )
 
 
 def _weighted_logistic(
-    parts: Sequence[tuple[np.ndarray, np.ndarray, float]],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Standardised L2 logistic regression on several parts, each ``(X, y, total_weight)``
-    (a part's samples share its total weight evenly). Returns mean, scale, coef, intercept."""
+    parts: Sequence[tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]],
+    c: float = LOGISTIC_C,
+    quantised_weights: bool = False,
+) -> Logistic:
+    """Standardised L2 logistic regression on several parts, each ``(X, y, total_weight,
+    quantised, relative)``: a part's samples share its total weight in proportion to
+    ``relative`` (all ones: evenly); ``quantised`` flags the samples from frames with
+    quantised orientations.
+
+    With ``quantised_weights`` (and quantised samples present) the design gets a second
+    block, the standardised features times the flag, and the flag itself: their
+    coefficients are what quantised frames add to the shared weights, under the same L2
+    penalty, so they stay near zero unless the quantised samples disagree with the rest."""
     from sklearn.linear_model import LogisticRegression
 
     parts = [p for p in parts if len(p[1])]
     x = np.concatenate([p[0] for p in parts])
     y = np.concatenate([p[1] for p in parts])
+    flags = np.concatenate([p[3] for p in parts]).astype(float)[:, None]
     if y.min() == y.max():
         raise ValueError("the fitting frames need samples both inside and outside groups")
-    weight = np.concatenate([np.full(len(p[1]), p[2] / len(p[1])) for p in parts])
+    weight = np.concatenate([p[2] * p[4] / p[4].sum() for p in parts])
     mean, scale = x.mean(axis=0), x.std(axis=0)
     scale = np.where(scale > 1e-9, scale, 1.0)
-    lr = LogisticRegression(C=LOGISTIC_C, max_iter=5000)
-    lr.fit((x - mean) / scale, y, sample_weight=weight)
-    return mean, scale, lr.coef_[0], float(lr.intercept_[0])
+    design = (x - mean) / scale
+    k = x.shape[1]
+    own = quantised_weights and bool(flags.any())
+    if own:
+        design = np.concatenate([design, design * flags, flags], axis=1)
+    lr = LogisticRegression(C=c, max_iter=5000)
+    lr.fit(design, y, sample_weight=weight)
+    coef = lr.coef_[0]
+    if not own:
+        return Logistic(mean, scale, coef, float(lr.intercept_[0]))
+    return Logistic(
+        mean, scale, coef[:k], float(lr.intercept_[0]), coef[k : 2 * k], float(coef[2 * k])
+    )
 
 
-def _part_weights(counts: dict[str, int], tuning: Sequence[str]) -> dict[str, float]:
+@dataclass(frozen=True)
+class Logistic:
+    """A fitted standardised logistic regression (see :func:`_weighted_logistic`)."""
+
+    mean: np.ndarray
+    scale: np.ndarray
+    coef: np.ndarray
+    intercept: float
+    quantised_coef: np.ndarray | None = None  # added to coef on quantised frames
+    quantised_intercept: float = 0.0
+
+
+def _part_weights(
+    counts: dict[str, int], tuning: Sequence[str], share: float = AUXILIARY_SHARE
+) -> dict[str, float]:
     """Total fitting weight per dataset from its sample count: every tuning dataset the same
     (the mean of their counts, so a sample weighs about 1), the other (auxiliary) datasets
-    together ``AUXILIARY_SHARE`` of the whole, split evenly between them."""
+    together ``share`` of the whole, split evenly between them."""
     unit = float(np.mean([counts[k] for k in tuning]))
     weights = {k: unit for k in tuning}
     auxiliary = [k for k in counts if k not in tuning]
     if auxiliary:
-        total = unit * len(tuning) * AUXILIARY_SHARE / (1.0 - AUXILIARY_SHARE)
+        total = unit * len(tuning) * share / (1.0 - share)
         weights.update({k: total / len(auxiliary) for k in auxiliary})
     return weights
 
@@ -468,6 +527,7 @@ def fit_affinity(
     tuning: dict[str, list[Split]],
     auxiliary: dict[str, list[Split]] | None = None,
     log: Any = None,
+    options: FitOptions = FitOptions(),
 ) -> tuple[AffinityModel, float]:
     """Fit the affinity model on ``tuning``'s frames (helped by ``auxiliary`` datasets), then
     choose memory, bias and membership threshold on ``tuning``'s frames.
@@ -478,11 +538,15 @@ def fit_affinity(
     features for each annotated group (its centre placed as for the recorded scenes, the pair
     logits from the pair model). Then the tracker's memory, the bias and the membership
     threshold are chosen from a 4 x 5 x 5 grid by the tuning objective (mean F1 at both
-    thresholds, averaged over the tuning datasets) on the tuning frames only.
+    thresholds, averaged over the tuning datasets) on the tuning frames only. ``options``
+    sets the auxiliary share, the L2 strength, the facing memory, weights of their own for
+    quantised frames and frame weighting (:class:`FitOptions`; :func:`select_options`
+    chooses them by inner validation).
     """
     auxiliary = auxiliary or {}
     streams = {
-        name: [frame_samples(s) for s in splits] for name, splits in {**tuning, **auxiliary}.items()
+        name: [frame_samples(s, facing_memory=options.facing_memory) for s in splits]
+        for name, splits in {**tuning, **auxiliary}.items()
     }
 
     def frames_of(name: str) -> list[FrameSample]:
@@ -490,17 +554,46 @@ def fit_affinity(
 
     pair_x = {k: np.concatenate([fs.features for fs in frames_of(k)]) for k in streams}
     pair_y = {k: np.concatenate([fs.same for fs in frames_of(k)]) for k in streams}
-    weights = _part_weights({k: len(v) for k, v in pair_y.items()}, list(tuning))
-    pair = _weighted_logistic([(pair_x[k], pair_y[k], weights[k]) for k in streams])
+    pair_q = {
+        k: np.concatenate([np.full(len(fs.same), fs.dead > 0.0) for fs in frames_of(k)])
+        for k in streams
+    }
+    # Relative sample weights: the protocol averages precision and recall over frames, so
+    # with frame_weighting a frame's pairs share one unit (a crowded frame's many pairs
+    # would otherwise outweigh a sparse frame, e.g. CoffeeBreak Seq2 over Seq1).
+    pair_rel = {
+        k: np.concatenate(
+            [
+                np.full(
+                    len(fs.same), 1.0 / max(len(fs.same), 1) if options.frame_weighting else 1.0
+                )
+                for fs in frames_of(k)
+            ]
+        )
+        for k in streams
+    }
+    share, c = options.auxiliary_share, options.logistic_c
+    weights = _part_weights({k: len(v) for k, v in pair_y.items()}, list(tuning), share)
+    own = options.quantised_weights
+    pair = _weighted_logistic(
+        [(pair_x[k], pair_y[k], weights[k], pair_q[k], pair_rel[k]) for k in streams], c, own
+    )
     n_member = len(MEMBER_FEATURE_NAMES)
     # The membership samples need pair logits only: a membership model of zeros stands in.
-    unused = (np.zeros(n_member), np.ones(n_member), np.zeros(n_member), 0.0)
+    unused = Logistic(np.zeros(n_member), np.ones(n_member), np.zeros(n_member), 0.0)
     labels = tuple(s.label for splits in tuning.values() for s in splits)
-    pair_only = _model(pair, unused, labels)
+    pair_only = _model(pair, unused, labels, options.facing_memory)
     member_parts = {k: _member_samples(frames_of(k), pair_only) for k in streams}
-    weights = _part_weights({k: len(v[1]) for k, v in member_parts.items()}, list(tuning))
-    member = _weighted_logistic([(*member_parts[k], weights[k]) for k in streams])
-    base = _model(pair, member, labels)
+    weights = _part_weights({k: len(v[1]) for k, v in member_parts.items()}, list(tuning), share)
+    member = _weighted_logistic(
+        [
+            (x, y, weights[k], q, 1.0 / per_frame if options.frame_weighting else per_frame**0)
+            for k, (x, y, q, per_frame) in member_parts.items()
+        ],
+        c,
+        own,
+    )
+    base = _model(pair, member, labels, options.facing_memory)
     best, best_model = -math.inf, base
     for memory in AFFINITY_MEMORIES:
         logits = {k: [smoothed_logits(s, base, memory) for s in streams[k]] for k in tuning}
@@ -525,25 +618,98 @@ def fit_affinity(
     return best_model, best
 
 
+# Fit settings an inner validation chooses among (``--inner-select``): the module's defaults
+# first, so that a tie keeps them. Fixed before the selection's reported figures were
+# computed (docs/groups.md says what was looked at before).
+OPTION_GRID: tuple[FitOptions, ...] = tuple(
+    FitOptions(share, c, FACING_MEMORY, own, per_frame)
+    for per_frame in (False, True)
+    for own in (False, True)
+    for c in (LOGISTIC_C, 0.1)
+    for share in (AUXILIARY_SHARE, 0.25, 0.75)
+)
+
+
+def inner_halves(splits: Sequence[Split], part: str) -> list[Split]:
+    """The first or second half of every split (``part`` in ``FOLDS``): the inner folds."""
+    if part not in FOLDS:
+        raise ValueError(f"part must be one of {FOLDS}, got {part!r}")
+    out = []
+    for s in splits:
+        mid = s.start + (s.stop - s.start) // 2
+        out.append(
+            Split(s.recording, s.start, mid) if part == "first" else Split(s.recording, mid, s.stop)
+        )
+    return out
+
+
+def inner_validation(
+    tuning: dict[str, list[Split]],
+    auxiliary: dict[str, list[Split]] | None,
+    options: FitOptions,
+) -> float:
+    """How well ``options`` fit, judged on the fitting frames alone: each tuning split is cut
+    into halves, a model fitted (``fit_affinity``, the same auxiliary data) on one half
+    reports the other, both ways; the objective of the pooled reports. Nothing outside
+    ``tuning`` and ``auxiliary`` is read."""
+    results = []
+    for name, splits in tuning.items():
+        truths: list[Any] = []
+        found: list[Any] = []
+        for fit_part, report_part in zip(FOLDS, reversed(FOLDS)):
+            model, _ = fit_affinity(
+                {name: inner_halves(splits, fit_part)}, auxiliary, None, options
+            )
+            factory = tracker_factory("affinity", GroupParams(), model)
+            t, d, _ = run_splits(inner_halves(splits, report_part), factory)
+            truths += t
+            found += d
+        results.append(evaluate_frames(truths, found))
+    return objective(results)
+
+
+def select_options(
+    tuning: dict[str, list[Split]],
+    auxiliary: dict[str, list[Split]] | None,
+    grid: Sequence[FitOptions] = OPTION_GRID,
+    log: Any = None,
+) -> tuple[FitOptions, float]:
+    """The fit settings of ``grid`` with the best :func:`inner_validation` (the first of
+    equals), and that value."""
+    best, chosen = -math.inf, grid[0]
+    for options in grid:
+        value = inner_validation(tuning, auxiliary, options)
+        if log:
+            print(f"inner validation {options}: {value:.4f}", file=log, flush=True)
+        if value > best + 1e-9:
+            best, chosen = value, options
+    return chosen, best
+
+
 def _model(
-    pair: tuple[np.ndarray, np.ndarray, np.ndarray, float],
-    member: tuple[np.ndarray, np.ndarray, np.ndarray, float],
+    pair: Logistic,
+    member: Logistic,
     tuned_on: tuple[str, ...],
+    facing_memory: float = FACING_MEMORY,
 ) -> AffinityModel:
-    def floats(v: np.ndarray) -> tuple[float, ...]:
-        return tuple(float(x) for x in v)
+    def floats(v: np.ndarray | None) -> tuple[float, ...]:
+        return () if v is None else tuple(float(x) for x in v)
 
     return AffinityModel(
-        mean=floats(pair[0]),
-        scale=floats(pair[1]),
-        coef=floats(pair[2]),
-        intercept=pair[3],
-        member_mean=floats(member[0]),
-        member_scale=floats(member[1]),
-        member_coef=floats(member[2]),
-        member_intercept=member[3],
-        facing_memory=FACING_MEMORY,
+        mean=floats(pair.mean),
+        scale=floats(pair.scale),
+        coef=floats(pair.coef),
+        intercept=pair.intercept,
+        member_mean=floats(member.mean),
+        member_scale=floats(member.scale),
+        member_coef=floats(member.coef),
+        member_intercept=member.intercept,
+        facing_memory=facing_memory,
         tuned_on=tuned_on,
+        quantised_coef=floats(pair.quantised_coef),
+        quantised_intercept=pair.quantised_intercept,
+        member_quantised_coef=floats(member.quantised_coef),
+        member_quantised_intercept=member.quantised_intercept,
     )
 
 
@@ -887,6 +1053,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--budget", type=int, default=80, help="vote tuner: this many random samples, as many local"
     )
     parser.add_argument(
+        "--inner-select",
+        action="append",
+        default=[],
+        metavar="DATASET",
+        help="with --tune cv-*: choose this dataset's fit settings (auxiliary share, L2 "
+        "strength, weights of its own for quantised orientations, frame weighting) by an "
+        "inner validation on its fitting frames (repeatable)",
+    )
+    parser.add_argument(
         "--write",
         type=Path,
         default=None,
@@ -904,10 +1079,17 @@ def _tune_command(args: argparse.Namespace, datasets: dict[str, list[Recording]]
         print(f"fitting {key} ({args.method}, {args.tune})", file=sys.stderr, flush=True)
         labels = [s.label for splits in tuning.values() for s in splits]
         if args.method == "affinity":
-            model, value = fit_affinity(tuning, auxiliary[key], log=sys.stderr)
+            extra: dict[str, Any] = {}
+            options = FitOptions()
+            if key in args.inner_select:
+                if not args.tune.startswith("cv-"):
+                    raise ValueError("--inner-select works with --tune cv-first or cv-second")
+                options, inner = select_options(tuning, auxiliary[key], log=sys.stderr)
+                extra = {"fit_options": asdict(options), "inner_validation": inner}
+            model, value = fit_affinity(tuning, auxiliary[key], sys.stderr, options)
             helped = [s.label for splits in auxiliary[key].values() for s in splits]
             model = replace(model, auxiliary=tuple(helped))
-            out[key] = {**model.as_dict(), "tuned_on": labels, "objective": value}
+            out[key] = {**model.as_dict(), "tuned_on": labels, "objective": value, **extra}
         elif args.method == "votes":
             rng = np.random.default_rng(args.seed)
             params, value = tune_votes(tuning, rng, args.budget, args.budget, log=sys.stderr)
