@@ -75,6 +75,8 @@ LABEL_ENCODINGS: tuple[str, ...] = ("onehot", "ordinal")
 N_DESCRIPTORS = 8  # per-person orientation descriptors of the extended encoding
 SINGLE_POSE_WIDTH = N_KEYPOINTS * 6 + N_DESCRIPTORS  # columns of single_pose_encoding
 _LABEL_CODES = np.arange(len(CONFIDENCE_LABELS))
+_EDGES = np.array(CONFIDENCE_EDGES)
+_ONE_HOT = np.eye(len(CONFIDENCE_LABELS))  # row k: the one-hot of label k
 N_GEOMETRY = 7  # per-person ground-plane features of the geometric encoding
 _VIEW_NAMES = (
     "view_cos", "view_sin", "view_fold", "facing_agreement",
@@ -83,6 +85,10 @@ _VIEW_NAMES = (
 _PAIRS = ((0, 1), (0, 2), (1, 2))
 _PAIR_FIRST = np.array([a for a, _ in _PAIRS])
 _PAIR_SECOND = np.array([b for _, b in _PAIRS])
+# _PAIRS lists the pairs among the first slots first, so a group of n people has a prefix of
+# them: _PAIRS_PRESENT[n] long (n at most 3, the slots the pairs cover).
+_PAIRS_PRESENT = tuple(sum(b < n for _, b in _PAIRS) for n in range(4))
+assert all((_PAIR_SECOND[:k] < n).all() for n, k in enumerate(_PAIRS_PRESENT))
 _GEOMETRY_NAMES = ("dx", "dy", "yaw_cos", "yaw_sin", "off_centre_cos", "off_centre_sin", "radius")
 
 _NOSE, _L_EYE, _R_EYE = (
@@ -280,12 +286,6 @@ def pose_descriptors(keypoints: np.ndarray, min_score: float = 0.5) -> np.ndarra
     return pose_descriptors_batch(np.asarray(keypoints).reshape(1, N_KEYPOINTS, 3), min_score)[0]
 
 
-_LEFT_PAIRS = np.array([_L_SHO, _L_HIP])  # shoulders, hips: the person's left ...
-_RIGHT_PAIRS = np.array([_R_SHO, _R_HIP])  # ... and right joint
-_LEFT_FACE = np.array([_L_EAR, _L_EYE])
-_RIGHT_FACE = np.array([_R_EAR, _R_EYE])
-
-
 def pose_descriptors_batch(keypoints: np.ndarray, min_score: float = 0.5) -> np.ndarray:
     """:func:`pose_descriptors` of poses ``(n, 17, 3)``: ``(n, 8)``, vectorised over poses."""
     return _descriptors(
@@ -293,40 +293,46 @@ def pose_descriptors_batch(keypoints: np.ndarray, min_score: float = 0.5) -> np.
     )
 
 
+# The keypoints the descriptors read, gathered in one indexing: left shoulder and hip, right
+# shoulder and hip, nose, left ear and eye, right ear and eye.
+_DESCRIBED = np.array([_L_SHO, _L_HIP, _R_SHO, _R_HIP, _NOSE, _L_EAR, _L_EYE, _R_EAR, _R_EYE])
+
+
 def _descriptors(kp: np.ndarray, min_score: float = 0.5) -> np.ndarray:
     # pose_descriptors_batch of already cleaned keypoints (n, 17, 3).
-    x, score = kp[..., 0], kp[..., 2]
+    score = kp[..., 2]
     good = score >= min_score
     n_good = _add(good, axis=1)
-    if _min(n_good, axis=None, initial=N_KEYPOINTS) >= 2:  # the usual case: no fallback
-        use, enough = good, n_good >= 2
-    else:
+    fallback = _min(n_good, axis=None, initial=N_KEYPOINTS) < 2
+    if fallback:
         use = np.where((n_good >= 2)[:, None], good, score > 0.0)
         enough = _add(use, axis=1) >= 2
+    else:  # the usual case: every pose has two confident keypoints, so is ``enough``
+        use = good
     # Unused keypoints at +-inf leave the extremes to the used ones (an empty set gives
     # -inf, which the 1 px floor and ``enough`` replace). Columns: width, height.
     seen = use[..., None]
     extent = _max(np.where(seen, kp[..., :2], -np.inf), axis=1) - _min(
         np.where(seen, kp[..., :2], np.inf), axis=1
     )
-    extent = np.where(enough[:, None], np.maximum(extent, 1.0), 1.0)
+    extent = np.maximum(extent, 1.0)
+    if fallback:
+        extent = np.where(enough[:, None], extent, 1.0)
     width, height = extent[:, 0], extent[:, 1]
+    picked = kp[:, _DESCRIBED]  # (n, 9, 3), columns as _DESCRIBED names them
+    x, s = picked[..., 0], picked[..., 2]
+    ok = s >= min_score
     out = np.empty((len(kp), N_DESCRIPTORS))
-    out[:, 0:2] = np.where(
-        good[:, _LEFT_PAIRS] & good[:, _RIGHT_PAIRS],
-        (x[:, _LEFT_PAIRS] - x[:, _RIGHT_PAIRS]) / height[:, None],
-        0.0,
-    )
-    left, right = good[:, _L_SHO], good[:, _R_SHO]
+    # Shoulders and hips: left minus right.
+    out[:, 0:2] = np.where(ok[:, 0:2] & ok[:, 2:4], (x[:, 0:2] - x[:, 2:4]) / height[:, None], 0.0)
+    left, right = ok[:, 0], ok[:, 2]  # the shoulders
     shoulders_x = np.where(
-        left & right,
-        (x[:, _L_SHO] + x[:, _R_SHO]) / 2.0,
-        np.where(left, x[:, _L_SHO], x[:, _R_SHO]),
+        left & right, (x[:, 0] + x[:, 2]) / 2.0, np.where(left, x[:, 0], x[:, 2])
     )
-    out[:, 2] = np.where(good[:, _NOSE] & (left | right), (x[:, _NOSE] - shoulders_x) / height, 0.0)
-    out[:, 3] = (score[:, _NOSE] + score[:, _L_EYE] + score[:, _R_EYE]) / 3.0
-    out[:, 4:6] = score[:, _LEFT_FACE] - score[:, _RIGHT_FACE]
-    out[:, 6] = np.where(enough, height / width, 0.0)
+    out[:, 2] = np.where(ok[:, 4] & (left | right), (x[:, 4] - shoulders_x) / height, 0.0)
+    out[:, 3] = (s[:, 4] + s[:, 6] + s[:, 8]) / 3.0  # nose and eyes
+    out[:, 4:6] = s[:, 5:7] - s[:, 7:9]  # ears, eyes: left minus right
+    out[:, 6] = np.where(enough, height / width, 0.0) if fallback else height / width
     out[:, 7] = n_good / N_KEYPOINTS
     return out
 
@@ -640,14 +646,14 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
         geometry[:, 2], geometry[:, 3] = np.cos(yaw), np.sin(yaw)
         geometry[:, 4], geometry[:, 5] = np.cos(off), np.sin(off)
         geometry[:, 6] = radius
-        present = _PAIR_SECOND < n
-        if _any(present, axis=None):
-            a, b = _PAIR_FIRST[present], _PAIR_SECOND[present]
+        present = _PAIRS_PRESENT[min(n, len(_PAIRS_PRESENT) - 1)]
+        if present:
+            a, b = _PAIR_FIRST[:present], _PAIR_SECOND[:present]
             turn = yaw[b] - yaw[a]
             apart = ground[b] - ground[a]
             grid = pairs.reshape(len(_PAIRS), 3)
-            grid[present, 0], grid[present, 1] = np.cos(turn), np.sin(turn)
-            grid[present, 2] = np.hypot(apart[:, 0], apart[:, 1])
+            grid[:present, 0], grid[:present, 1] = np.cos(turn), np.sin(turn)
+            grid[:present, 2] = np.hypot(apart[:, 0], apart[:, 1])
         return geometry, pairs
 
     def _formation_onehot(self, formation: str | None) -> np.ndarray:
@@ -908,7 +914,9 @@ def single_pose_encoding(keypoints: np.ndarray) -> np.ndarray:
         np.maximum((kp[..., :2] - centre[:, None, :]) / scale[:, None, None], -COORD_CLIP),
         COORD_CLIP,
     )
-    onehot = (confidence_label(score)[..., None] == _LABEL_CODES).astype(np.float64)
+    # confidence_label's integers of the cleaned (finite) scores - how many upper edges each
+    # reaches - and their one-hot rows, each in one call.
+    onehot = _ONE_HOT[np.searchsorted(_EDGES, score, side="right")]
     desc = _descriptors(kp)
     return np.concatenate([xy.reshape(n, -1), onehot.reshape(n, -1), desc], axis=1)
 

@@ -190,17 +190,20 @@ class GroundProjector:
         else:
             relative = self.orientation.predict(kept)
         people = []
-        for k, (i, rel) in enumerate(zip(keep, relative, strict=True)):
-            centre = centres[i]
-            to_camera = math.atan2(self.origin[1] - centre[1], self.origin[0] - centre[0])
+        # Python floats for the per-person scalars (the same numbers as numpy's scalars).
+        origin_x, origin_y = float(self.origin[0]), float(self.origin[1])
+        xy = centres.tolist()
+        for k, (i, rel) in enumerate(zip(keep, relative.tolist(), strict=True)):
+            x, y = xy[i]
+            to_camera = math.atan2(origin_y - y, origin_x - x)
             people.append(
                 PersonEstimate(
-                    centre,
-                    math.remainder(to_camera + float(rel), 2 * math.pi),
+                    centres[i],
+                    math.remainder(to_camera + rel, 2 * math.pi),
                     _SOURCE_WEIGHT[sources[i]] * float(poses[i].score),
                     sources[i],
                     poses[i],
-                    float(rel),
+                    rel,
                     None if encoding is None else encoding[k],
                 )
             )

@@ -329,3 +329,18 @@ def test_descriptors_of_a_batch_are_each_poses_own() -> None:
     alone = np.vstack([pose_descriptors_batch(kp[None]) for kp in batch])
     np.testing.assert_array_equal(together, alone)
     assert together[-1, 6] != 0.0  # the faint pose still has an aspect from its scored points
+
+
+def test_single_pose_encoding_labels_are_the_paper_bins_one_hot() -> None:
+    # single_pose_encoding reads the labels in one searchsorted: the same one-hot rows as
+    # confidence_label's integers, scores on the bin edges, outside 0..1 and NaN included.
+    from perception.features import N_DESCRIPTORS, N_KEYPOINTS, single_pose_encoding
+
+    rng = np.random.default_rng(6)
+    kp = np.stack([person_pose(2.5, 0.2 * k, 40.0 * k, rng=rng) for k in range(6)])
+    edges = np.array([0.0, 0.25, 0.5, 0.75, 1.0, -0.2, 1.3, np.nan])
+    kp[:, :, 2] = rng.choice(np.concatenate([edges, rng.uniform(0, 1, 8)]), kp.shape[:2])
+    scores = np.clip(np.nan_to_num(kp[:, :, 2], nan=0.0), 0.0, 1.0)  # as the encoding cleans
+    want = np.eye(4)[confidence_label(scores)].reshape(len(kp), -1)
+    onehot = single_pose_encoding(kp)[:, 2 * N_KEYPOINTS : -N_DESCRIPTORS]
+    np.testing.assert_array_equal(onehot, want)
