@@ -46,6 +46,7 @@ original, which doubles training data for free (``SVMClassifier(mirror=...)``).
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -821,23 +822,32 @@ def _estimate_ground(
     a, b = frac * ratio, -camera.height * ratio
     w2 = np.where(use, score, 0.0) ** 2
     lam2 = STATURE_PRIOR_WEIGHT**2
-    # Normal equations of min sum w^2 (D - a H - b)^2 + lam^2 (H - H0)^2, per pose.
+    # Normal equations of min sum w^2 (D - a H - b)^2 + lam^2 (H - H0)^2, per pose: the sums
+    # over the keypoints here, the 2 x 2 solve per pose below.
     w2a = w2 * a
-    s_w, s_a, s_aa = _add(w2, axis=1), _add(w2a, axis=1), _add(w2a * a, axis=1) + lam2
-    s_b, s_ab = _add(w2 * b, axis=1), _add(w2a * b, axis=1) - lam2 * MEAN_STATURE
-    det = s_w * s_aa - s_a * s_a
-    ok = _any(use, axis=1) & (np.abs(det) > 1e-12)
-    safe = np.where(ok, det, 1.0)
-    dist = (s_b * s_aa - s_a * s_ab) / safe
-    stature = (s_w * -s_ab + s_a * s_b) / safe
+    sums = (_add(w2, axis=1), _add(w2a, axis=1), _add(w2a * a, axis=1), _add(w2 * b, axis=1),
+            _add(w2a * b, axis=1))  # fmt: skip
     torso = _TORSO_MASK & confident
-    cols = np.where(_any(torso, axis=1)[:, None], torso, use)
-    u = _add(kp[:, :, 0] * cols, axis=1) / np.maximum(_add(cols, axis=1), 1)
-    z_cam = dist * cp - (0.6 * stature - camera.height) * sp
-    out = np.empty((len(kp), 2))
-    out[:, 0] = np.where(ok, dist, np.nan)
-    out[:, 1] = np.where(ok, -(u - 0.5 * width) * z_cam / fx, np.nan)
-    return out
+    cols = np.where(_any(torso, axis=1)[:, None], torso, use)  # where the torso column is read
+    columns = (_add(kp[:, :, 0] * cols, axis=1), _add(cols, axis=1), _any(use, axis=1))
+    # A few numbers a pose: Python floats, where numpy's cost per call would outweigh the
+    # arithmetic; the same IEEE operations in the same order as on arrays, so the same bits.
+    out = []
+    for s_w, s_a, s_aa, s_b, s_ab, u_sum, u_count, seen in zip(
+        *(v.tolist() for v in sums + columns), strict=True
+    ):
+        s_aa += lam2
+        s_ab -= lam2 * MEAN_STATURE
+        det = s_w * s_aa - s_a * s_a
+        if not (seen and abs(det) > 1e-12):
+            out += (math.nan, math.nan)  # nothing usable, or a degenerate fit
+            continue
+        dist = (s_b * s_aa - s_a * s_ab) / det
+        stature = (s_w * -s_ab + s_a * s_b) / det
+        u = u_sum / max(u_count, 1)
+        z_cam = dist * cp - (0.6 * stature - camera.height) * sp
+        out += (dist, -(u - 0.5 * width) * z_cam / fx)
+    return np.array(out).reshape(len(kp), 2)
 
 
 def pose_geometry(

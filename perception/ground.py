@@ -140,12 +140,21 @@ class GroundProjector:
         self.rot = _rotation(mount.pitch)
         self.origin = np.array([mount.forward, 0.0, mount.height])
 
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        return self._intrinsics
+
+    @intrinsics.setter
+    def intrinsics(self, intrinsics: CameraIntrinsics) -> None:
+        # The principal point and focal lengths as arrays for :meth:`rays`, set with them.
+        self._intrinsics = intrinsics
+        self._principal = np.array([intrinsics.cx, intrinsics.cy], dtype=float)
+        self._focal = np.array([intrinsics.fx, intrinsics.fy], dtype=float)
+
     def rays(self, uv: np.ndarray) -> np.ndarray:
         """Robot-frame directions (n, 3) of pixels (n, 2), scaled so camera depth is 1."""
-        k = self.intrinsics
         cam = np.empty((len(uv), 3))
-        cam[:, 0] = (uv[:, 0] - k.cx) / k.fx
-        cam[:, 1] = (uv[:, 1] - k.cy) / k.fy
+        cam[:, :2] = (uv - self._principal) / self._focal  # (u - cx) / fx, (v - cy) / fy
         cam[:, 2] = 1.0
         return cam @ self.rot
 
@@ -225,10 +234,10 @@ class GroundProjector:
             h, w = depth.shape
             body_ok = ok[:, _BODY]
             uv = np.where(body_ok[..., None], kp[:, _BODY, :2], 0.0)  # (n, 9, 2)
-            # (np.clip's Python wrapper costs more than the two ufuncs it calls)
-            cols = np.minimum(np.maximum(uv[..., 0].astype(int), 0), w - 1)
-            rows = np.minimum(np.maximum(uv[..., 1].astype(int), 0), h - 1)
-            d = depth[rows, cols].astype(float)
+            # Pixel columns and rows at once, clipped to the image (np.clip's Python wrapper
+            # costs more than the two ufuncs it calls).
+            pixel = np.minimum(np.maximum(uv.astype(int), 0), (w - 1, h - 1))
+            d = depth[pixel[..., 1], pixel[..., 0]].astype(float)
             good = body_ok & np.isfinite(d) & (d > 0.05)
             rays = self.rays(uv.reshape(-1, 2)).reshape(n, len(_BODY), 3)[..., :2]
             # Depth sees the surface: the axis lies a little further along each ray.

@@ -25,6 +25,19 @@ def test_a_pixel_on_the_floor_projects_where_its_ray_meets_it():
     )
 
 
+def test_rays_follow_new_intrinsics():
+    # The projector keeps the principal point and focal lengths as arrays: a new camera set
+    # on it replaces them too.
+    proj = GroundProjector(INTRINSICS, CameraMount(pitch=0.1))
+    uv = np.array([[100.0, 400.0], [320.0, 240.0], [600.0, 30.0]])
+    wider = CameraIntrinsics(fx=300.0, fy=310.0, cx=330.0, cy=250.0, width=640, height=480)
+    proj.intrinsics = wider
+    fresh = GroundProjector(wider, CameraMount(pitch=0.1))
+    np.testing.assert_array_equal(proj.rays(uv), fresh.rays(uv))
+    cam = np.column_stack([(uv[:, 0] - 330.0) / 300.0, (uv[:, 1] - 250.0) / 310.0, np.ones(3)])
+    np.testing.assert_array_equal(proj.rays(uv), cam @ proj.rot)
+
+
 def test_a_pixel_above_the_horizon_never_meets_the_floor():
     proj = GroundProjector(INTRINSICS, CameraMount())
     assert np.isnan(proj.on_plane(np.array([[320.0, 10.0]]), 0.0)).all()
