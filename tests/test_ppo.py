@@ -327,6 +327,59 @@ def test_demonstration_history_stays_inside_each_episode():
     np.testing.assert_allclose(arrays["returns"], [1.5, 1.0, 1.875, 1.75, 1.5, 1.0])
 
 
+@pytest.mark.parametrize("formation", ["face-to-face", "L-shaped", "circle"])
+def test_the_mirror_image_is_what_the_scripted_controller_sees_mirrored(formation):
+    # The mirror augmentation is only sound if the expert, shown the mirror image of a state,
+    # does the mirror image of what it does: the same speed, the opposite turn.
+    from controllers.scripted import ScriptedJoinController
+    from fjoin_env.env import JoinEnv
+
+    env = JoinEnv(None, "oracle", {"scene": {"formations": [formation]}})
+    fresh = np.ones(1, bool)
+    turns = []
+    for seed in (1, 2):
+        obs, _ = env.reset(seed=seed)
+        for _ in range(25):
+            action, _ = ScriptedJoinController().predict(obs, None, fresh)
+            mirrored = ppo_train.mirror_observations(obs)
+            np.testing.assert_array_equal(ppo_train.mirror_observations(mirrored), obs)
+            seen, _ = ScriptedJoinController().predict(mirrored, None, fresh)
+            np.testing.assert_allclose(seen, ppo_train.mirror_actions(action), atol=1e-5)
+            turns.append(action[1])
+            obs, *_ = env.step(action)
+    assert np.ptp(turns) > 0.1  # the check saw the controller turn, not only drive straight
+
+
+def test_face_to_face_views_swap_sides_in_the_mirror():
+    obs = np.zeros(O.SIZE, dtype=np.float32)
+    obs[O.FORMATION.start] = 1.0  # face-to-face
+    bins = np.arange(O.VIEW_BIN.start, O.VIEW_BIN.stop)  # -90, -60, ..., 90 deg
+    obs[bins[1]], obs[O.VIEW_ANGLE] = 1.0, -60 / 90
+    mirrored = ppo_train.mirror_observations(obs)
+    assert mirrored[bins[5]] == 1.0 and mirrored[bins].sum() == 1.0
+    assert mirrored[O.VIEW_ANGLE] == pytest.approx(60 / 90)
+    obs[bins] = 0.0
+    obs[bins[0]] = 1.0  # a pair seen end on: -90 and +90 are the same view
+    assert ppo_train.mirror_observations(obs)[bins[0]] == 1.0
+    obs[O.FORMATION.start], obs[O.FORMATION.start + 1] = 0.0, 1.0  # side-by-side: folded by abs
+    np.testing.assert_array_equal(ppo_train.mirror_observations(obs)[bins], obs[bins])
+
+
+def test_mirrored_demonstrations_double_the_data():
+    episode = {
+        "observations": np.random.default_rng(0).normal(size=(3, O.SIZE)).astype(np.float32),
+        "actions": np.array([[0.5, 0.2], [0.4, -0.1], [0.0, 0.0]], np.float32),
+        "rewards": np.ones(3, np.float32),
+    }
+    data = ppo_train.Demonstrations(gamma=0.5, mirror=True)
+    data.add([episode])
+    arrays = data.arrays(frame_stack=2)
+    assert len(data) == 6
+    np.testing.assert_allclose(arrays["actions"][3:], [[0.5, -0.2], [0.4, 0.1], [0.0, 0.0]])
+    np.testing.assert_array_equal(arrays["history"][3:], [[3, 3], [3, 4], [4, 5]])
+    np.testing.assert_allclose(arrays["returns"][3:], arrays["returns"][:3])
+
+
 def test_teacher_is_the_scripted_controller_until_it_arrives():
     from controllers.scripted import ScriptedJoinController
 

@@ -12,7 +12,10 @@ plus the distance and bearing of what it locates). Every stage is configured in
 1. **Demonstrations.** The :class:`Teacher` (the scripted controller, its last centimetres
    simplified) drives on the very observation the policy will see, with bursts of noise on
    the executed actions so the data hold recoveries; its own (undisturbed) actions are the
-   labels the actor regresses onto.
+   labels the actor regresses onto. With ``fit.mirror`` every episode also enters the data
+   as its mirror image (left and right swapped, :func:`mirror_observations`): the scripted
+   controller is mirror-symmetric, so the labels stay true, and the network no longer
+   learns to favour one side.
 2. **DAgger.** For ``dagger.rounds`` rounds the network drives (the teacher's action is
    taken instead with a probability that shrinks round by round), the teacher labels every
    state the network visits (it runs alongside on the same observations, so its memory
@@ -364,12 +367,53 @@ def outcome(episodes: list[dict[str, Any]]) -> dict[str, float]:
 
 
 # -- the demonstrations ----------------------------------------------------------------------
+def _mirror_signs() -> np.ndarray:
+    """Per-slot factors of the observation seen in a mirror (the robot's y axis flipped)."""
+    sign = np.ones(O.SIZE, dtype=np.float32)
+    people = np.arange(O.PEOPLE.start, O.PEOPLE.stop).reshape(O.N_PEOPLE, O.PERSON_FIELDS)
+    obstacles = np.arange(O.OBSTACLES.start, O.OBSTACLES.stop).reshape(
+        O.N_OBSTACLES, O.OBSTACLE_FIELDS
+    )
+    lateral = [O.SPOT.start + 1, O.SPOT_HEADING.start + 1, O.CENTER.start + 1]
+    lateral += [O.VELOCITY.start + 1, *people[:, 1], *people[:, 3], *obstacles[:, 1]]
+    sign[lateral] = -1.0  # y, sin of a relative yaw, turn rate
+    return sign
+
+
+def mirror_observations(observations: np.ndarray) -> np.ndarray:
+    """Observations ``(..., 65)`` of the mirror-image world (left and right swapped).
+
+    Every lateral quantity changes sign. The viewing angle does so only for face-to-face
+    pairs: the other formations fold it by ``abs`` (:func:`fjoin_env.formations.
+    viewing_angle`), so a mirror leaves it alone; a face-to-face bin of +90 is filed as -90.
+    """
+    from fjoin_env.formations import ALL_FORMATIONS
+
+    obs = np.asarray(observations)
+    mirrored = obs * _mirror_signs()
+    face_to_face = obs[..., O.FORMATION.start + ALL_FORMATIONS.index("face-to-face")] > 0.5
+    bins = obs[..., O.VIEW_BIN]  # -90, -60, ..., 90 deg: reversed, they mirror
+    flipped = bins[..., ::-1].copy()
+    flipped[..., 0] += flipped[..., -1]  # the +90 view of a pair is its -90 view
+    flipped[..., -1] = 0.0
+    mirrored[..., O.VIEW_BIN] = np.where(face_to_face[..., None], flipped, bins)
+    angle = obs[..., O.VIEW_ANGLE]
+    mirrored[..., O.VIEW_ANGLE] = np.where(face_to_face, -angle, angle)
+    return mirrored.astype(obs.dtype, copy=False)
+
+
+def mirror_actions(actions: np.ndarray) -> np.ndarray:
+    """Actions ``(..., 2)`` in the mirror-image world: the same speed, the opposite turn."""
+    return np.asarray(actions) * np.array([1.0, -1.0], dtype=np.float32)
+
+
 class Demonstrations:
     """Episodes of (observation, expert action, discounted return), to fit on with the
     ``frame_stack`` latest observations of every step."""
 
-    def __init__(self, gamma: float) -> None:
+    def __init__(self, gamma: float, mirror: bool = False) -> None:
         self.gamma = gamma
+        self.mirror = mirror  # also keep every episode's mirror image (see fit.mirror)
         self.observations: list[np.ndarray] = []
         self.actions: list[np.ndarray] = []
         self.returns: list[np.ndarray] = []
@@ -383,6 +427,10 @@ class Demonstrations:
             self.observations.append(e["observations"])
             self.actions.append(e["actions"])
             self.returns.append(out)
+            if self.mirror:
+                self.observations.append(mirror_observations(e["observations"]))
+                self.actions.append(mirror_actions(e["actions"]))
+                self.returns.append(out)
 
     def __len__(self) -> int:
         return sum(len(a) for a in self.actions)
@@ -598,7 +646,7 @@ class Trainer:
         ]
         self.best: dict[str, Any] | None = None
         self.logger: Any = None
-        self.data = Demonstrations(float(config["ppo"]["gamma"]))
+        self.data = Demonstrations(float(config["ppo"]["gamma"]), bool(config["fit"]["mirror"]))
 
     def seeds(self, n: int) -> list[int]:
         out = list(range(self.next_seed, self.next_seed + n))
