@@ -819,8 +819,11 @@ class AffinityModel:
     ``bias``, then alternates o-space centres and membership (a person joins the group with
     the best membership logit when it exceeds ``member_threshold``). ``memory`` is the weight
     of the previous frame's pair logit in the tracker's moving average, ``facing_memory`` that
-    of the previous smoothed facing. ``bias``, ``memory`` and ``member_threshold`` are chosen
-    on the fitting frames; ``tuned_on`` names those frames, ``auxiliary`` the frames of other
+    of the previous smoothed facing. ``keep_bonus`` is the tracker's hysteresis: it is added
+    to the logit of every pair that shared a detected group in the previous frame, so that
+    splitting a group takes stronger evidence than forming one (0: none). ``bias``,
+    ``memory``, ``keep_bonus`` and ``member_threshold`` are chosen on the fitting frames;
+    ``tuned_on`` names those frames, ``auxiliary`` the frames of other
     datasets the two regressions also learned from (weighted down; never the reported ones).
 
     Frames whose orientations are quantised (:func:`orientation_quantum` finds a lattice) may
@@ -849,6 +852,7 @@ class AffinityModel:
     quantised_intercept: float = 0.0
     member_quantised_coef: tuple[float, ...] = ()
     member_quantised_intercept: float = 0.0
+    keep_bonus: float = 0.0
 
     def __post_init__(self) -> None:
         for names, prefix in ((FEATURE_NAMES, ""), (MEMBER_FEATURE_NAMES, "member_")):
@@ -869,6 +873,8 @@ class AffinityModel:
                 )
         if not (0.0 <= self.memory < 1.0 and 0.0 <= self.facing_memory < 1.0):
             raise ValueError("AffinityModel.memory and facing_memory must be in [0, 1)")
+        if not (math.isfinite(self.keep_bonus) and self.keep_bonus >= 0.0):
+            raise ValueError(f"AffinityModel.keep_bonus must be >= 0, got {self.keep_bonus}")
         # Raw-feature weights (standardisation folded in): one product per evaluation; index
         # 0 for frames with continuous orientations, 1 for quantised ones.
         for prefix in ("pair_", "member_"):
@@ -1314,11 +1320,14 @@ def _detect_affinity(
     params: GroupParams,
     theta_slow: np.ndarray | None = None,
     previous_logits: np.ndarray | None = None,
+    previous_together: np.ndarray | None = None,
 ) -> tuple[GroupDetection, np.ndarray]:
     """Affinity detection on metric input; returns the detection and its pair logits
-    (smoothed, without bias; np.triu_indices order).
+    (smoothed, without bias or hysteresis; np.triu_indices order).
 
-    ``previous_logits`` (n, n), NaN where unknown, are last frame's logits of the same people.
+    ``previous_logits`` (n, n), NaN where unknown, are last frame's logits of the same people;
+    ``previous_together`` (n, n) bool, whether two of them shared a group last frame (their
+    logit gets ``model.keep_bonus`` for this frame's grouping only).
     """
     n = len(xy)
     quantum = _resolve_quantum(params, theta)
@@ -1334,13 +1343,16 @@ def _detect_affinity(
     if previous_logits is not None and model.memory > 0:
         before = previous_logits.take(pairs.flat)
         w = np.where(np.isfinite(before), model.memory * before + (1.0 - model.memory) * w, w)
+    grouping = w
+    if previous_together is not None and model.keep_bonus > 0:
+        grouping = w + model.keep_bonus * previous_together.take(pairs.flat)
     mask, centers, radii = _affinity_groups(
-        z, f, f_slow, quantum / 2.0, delta, w, model, model.bias, model.member_threshold
+        z, f, f_slow, quantum / 2.0, delta, grouping, model, model.bias, model.member_threshold
     )
     if len(mask) == 0:
         return GroupDetection([], np.arange(n), np.full(n, -1), 0.0, quantum), w
-    # Each group's summed pair logits (with bias).
-    inside = (mask[:, pairs.i] & mask[:, pairs.j]) @ (w + model.bias)
+    # Each group's summed pair logits (with bias and hysteresis).
+    inside = (mask[:, pairs.i] & mask[:, pairs.j]) @ (grouping + model.bias)
     centers_xy = centers.view(float).reshape(-1, 2)  # (x, y) rows: the complex parts
     groups = [
         DetectedGroup(row.nonzero()[0], centers_xy[k], float(radii[k]), -float(inside[k]))
@@ -1433,6 +1445,16 @@ def detect(
 
 
 _DEFAULT_PARAMS = GroupParams()
+
+
+def together_in(detection: GroupDetection, n: int) -> np.ndarray:
+    """(n, n) bool: whether two people share a group of ``detection`` (False on the
+    diagonal)."""
+    together = np.zeros((n, n), dtype=bool)
+    for g in detection.groups:
+        together[np.ix_(g.members, g.members)] = True
+    np.fill_diagonal(together, False)
+    return together
 
 
 class PersonFollower:
@@ -1538,6 +1560,7 @@ class GroupTracker:
         self._prev_groups: list[np.ndarray] = []  # previous-frame indices per group
         self._prev_cands = np.zeros((0, 3))
         self._prev_logits = np.zeros((0, 0))
+        self._prev_together = np.zeros((0, 0), dtype=bool)
 
     def update(
         self,
@@ -1563,14 +1586,17 @@ class GroupTracker:
             prev_k = np.flatnonzero(mapping >= 0)
             cur_k = mapping[prev_k]
             previous[np.ix_(cur_k, cur_k)] = self._prev_logits[np.ix_(prev_k, prev_k)]
+            together = np.zeros((len(xy), len(xy)), dtype=bool)
+            together[np.ix_(cur_k, cur_k)] = self._prev_together[np.ix_(prev_k, prev_k)]
             detection, w = _detect_affinity(
-                xy, theta, self.affinity, self.params, theta_slow, previous
+                xy, theta, self.affinity, self.params, theta_slow, previous, together
             )
             logits = np.full((len(xy), len(xy)), np.nan)
             if len(xy) >= 2:
                 table = _pairs(len(xy))
                 logits[table.i, table.j] = logits[table.j, table.i] = w
             self._prev_logits = logits
+            self._prev_together = together_in(detection, len(xy))
         else:
             detection, self._prev_cands = _detect_metres(
                 xy, theta, self.params, self._prior(mapping), theta_slow

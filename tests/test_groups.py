@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -41,10 +42,14 @@ from train.groups_eval import (
     FitOptions,
     Split,
     _weighted_logistic,
+    frame_samples,
     gcff_labels,
     inner_halves,
     main,
+    run_splits,
     select_options,
+    stream_groups,
+    tracker_factory,
 )
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "groups"
@@ -804,6 +809,44 @@ def test_stored_inner_selection_says_what_it_chose():
     chosen = [e for folds in AFFINITY["cv"].values() for e in folds.values() if "fit_options" in e]
     assert len(chosen) >= 2
     for entry in chosen:
-        assert FitOptions(**entry["fit_options"]) in OPTION_GRID
+        assert FitOptions.from_dict(entry["fit_options"]) in OPTION_GRID
         assert 0.0 <= entry["inner_validation"] <= 1.0
         assert AffinityModel.from_dict(entry).tuned_on == tuple(entry["tuned_on"])
+
+
+def test_tracker_hysteresis_keeps_a_group_it_would_not_form():
+    # An L-shaped pair; then the second person turns away (quantised facings, as in
+    # CoffeeBreak). Without hysteresis the pair splits when it turns; with keep_bonus the
+    # group found before survives, while the same pose never forms a group from scratch.
+    model = replace(default_affinity(), memory=0.0)
+    xy = np.array([[0.0, 0.0], [0.7, 0.8]])
+    facing_l, turned = np.radians([90.0, 180.0]), np.radians([90.0, 90.0])
+    assert detect(xy[:, 0], xy[:, 1], facing_l, affinity=model).member_lists() == [[0, 1]]
+    assert detect(xy[:, 0], xy[:, 1], turned, affinity=model).member_lists() == []
+
+    def run(keep: float, poses: list[np.ndarray]) -> list[list[list[int]]]:
+        tracker = GroupTracker(affinity=replace(model, keep_bonus=keep))
+        return [tracker.update(xy[:, 0], xy[:, 1], th, ids=[1, 2]).member_lists() for th in poses]
+
+    poses = [turned, facing_l, facing_l, turned, turned]
+    assert run(0.0, poses) == [[], [[0, 1]], [[0, 1]], [], []]
+    assert run(2.0, poses) == [[], [[0, 1]], [[0, 1]], [[0, 1]], [[0, 1]]]
+    with pytest.raises(ValueError, match="keep_bonus"):
+        replace(model, keep_bonus=-1.0)
+
+
+@pytest.mark.skipif(not (DATA / "CoffeeBreak").is_dir(), reason="shared recorded data not present")
+@pytest.mark.parametrize("keep", [0.0, 1.5])
+def test_fitting_sees_the_groups_the_tracker_finds(keep):
+    # The grid search scores stream_groups; it must find exactly what the tracker reports.
+    rec = load_recording(DATA / "CoffeeBreak" / "Seq1.json")
+    split = Split(rec, 0, 30)
+    model = replace(
+        AffinityModel.from_dict(AFFINITY["cv"]["CoffeeBreak"]["first"]), keep_bonus=keep
+    )
+    stream = frame_samples(split, facing_memory=model.facing_memory)
+    found = stream_groups(
+        stream, model, model.memory, model.bias, model.member_threshold, keep=keep
+    )
+    _, tracked, _ = run_splits([split], tracker_factory("affinity", GroupParams(), model))
+    assert [sorted(map(sorted, g)) for g in found] == [sorted(map(sorted, g)) for g in tracked]

@@ -320,6 +320,12 @@ class FitOptions:
     facing_memory: float = FACING_MEMORY  # smoothed-facing weight of the tracker's follower
     quantised_weights: bool = False  # fit weights of their own for quantised-orientation frames
     frame_weighting: bool = False  # every frame weighs the same (else every sample)
+    keep_bonuses: tuple[float, ...] = (0.0,)  # tracker hysteresis values tried (0: none)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> FitOptions:
+        """From the plain dict a stored fit keeps as ``fit_options`` (lists become tuples)."""
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
 
 @dataclass
@@ -409,18 +415,34 @@ def stream_groups(
     bias: float,
     threshold: float,
     logits: list | None = None,
+    keep: float = 0.0,
 ) -> list[list[list[int]]]:
-    """Detected groups (ids) of every frame of a stream, exactly as the tracker finds them."""
+    """Detected groups (ids) of every frame of a stream, exactly as the tracker finds them
+    (``keep``: the tracker's hysteresis, :attr:`AffinityModel.keep_bonus`)."""
     logits = logits if logits is not None else smoothed_logits(stream, model, memory)
     out = []
+    before = np.zeros((0, 0), dtype=bool)  # previous frame: who shared a detected group
     for fs, w in zip(stream, logits):
-        if len(fs.ids) < 2:
+        n = len(fs.ids)
+        together = np.zeros((n, n), dtype=bool)
+        if keep > 0:
+            prev_k = np.flatnonzero(fs.mapping >= 0)
+            cur_k = fs.mapping[prev_k]
+            together[np.ix_(cur_k, cur_k)] = before[np.ix_(prev_k, prev_k)]
+        if n < 2:
             out.append([])
+            before = together
             continue
+        grouping = w + keep * together[fs.i, fs.j] if keep > 0 else w
         mask, _, _ = _affinity_groups(
-            fs.z, fs.f, fs.f_slow, fs.dead, fs.delta, w, model, bias, threshold
+            fs.z, fs.f, fs.f_slow, fs.dead, fs.delta, grouping, model, bias, threshold
         )
         out.append([[int(fs.ids[k]) for k in np.flatnonzero(row)] for row in mask])
+        if keep > 0:
+            before = np.zeros((n, n), dtype=bool)
+            for row in mask:
+                before[np.ix_(row, row)] = True
+            np.fill_diagonal(before, False)
     return out
 
 
@@ -597,21 +619,25 @@ def fit_affinity(
     best, best_model = -math.inf, base
     for memory in AFFINITY_MEMORIES:
         logits = {k: [smoothed_logits(s, base, memory) for s in streams[k]] for k in tuning}
-        for bias, threshold in itertools.product(AFFINITY_BIASES, MEMBER_THRESHOLDS):
+        grid = itertools.product(options.keep_bonuses, AFFINITY_BIASES, MEMBER_THRESHOLDS)
+        for keep, bias, threshold in grid:
             results = []
             for k in tuning:
                 truths, found = [], []
                 for stream, w in zip(streams[k], logits[k]):
                     truths += [fs.groups for fs in stream]
-                    found += stream_groups(stream, base, memory, bias, threshold, w)
+                    found += stream_groups(stream, base, memory, bias, threshold, w, keep)
                 results.append(evaluate_frames(truths, found))
             value = objective(results)
             if value > best + 1e-9:
                 best = value
-                best_model = replace(base, memory=memory, bias=bias, member_threshold=threshold)
+                best_model = replace(
+                    base, memory=memory, bias=bias, member_threshold=threshold, keep_bonus=keep
+                )
                 if log:
                     print(
-                        f"memory {memory} bias {bias} threshold {threshold}: {best:.4f}",
+                        f"memory {memory} keep {keep} bias {bias} threshold {threshold}: "
+                        f"{best:.4f}",
                         file=log,
                         flush=True,
                     )
