@@ -163,11 +163,33 @@ def orientation_quantum(theta: np.ndarray) -> float:
     theta = np.asarray(theta, dtype=float)
     if theta.size < 2:
         return 0.0
+    if theta.size <= _QUANTUM_SCALAR_MAX:
+        try:
+            return _scalar_quantum(theta.ravel().tolist())
+        except (ValueError, OverflowError):  # NaN or inf: round() refuses, numpy decides
+            pass
     found = 0.0
     for q in _QUANTA_FINEST_FIRST:
         steps = theta / q
         if not _maximum(np.abs(steps - np.rint(steps)), axis=None) * q < _QUANTUM_TOL:
             break
+        found = q
+    return found
+
+
+_QUANTUM_SCALAR_MAX = 32  # up to this many angles Python floats are cheaper than numpy calls
+
+
+def _scalar_quantum(angles: list[float]) -> float:
+    """:func:`orientation_quantum` of finite angles in Python floats: the same IEEE
+    operations (``round`` rounds half to even as ``np.rint`` does; scaling by ``q > 0``
+    keeps the maximum the maximum), stopping at the first angle off a lattice."""
+    found = 0.0
+    for q in _QUANTA_FINEST_FIRST:
+        for angle in angles:
+            step = angle / q
+            if not abs(step - round(step)) * q < _QUANTUM_TOL:
+                return found
         found = q
     return found
 
@@ -764,16 +786,20 @@ def _pair_rows(
         _facing_rows(facing_part, f_slow, dead, pairs, dz, dist)
     rows[0] = dist
     length2 = np.multiply(dist, dist, out=rows[1])
-    # Third people strictly between the two (0 < along < |dz|^2 in the frame of i -> j; i
-    # itself sits at 0, j is left out): their distance from the segment.
-    seen = delta[pairs.i] * dz.conjugate()[:, None]  # (P, n)
-    between = (seen.real > 0.0) & (seen.real < length2[:, None])
-    between[pairs.rows, pairs.j] = False
-    offset = _minimum(np.where(between, np.abs(seen.imag), BLOCK_CAP * dist[:, None]), axis=1)
-    np.divide(offset, np.maximum(dist, 1e-9), out=rows[9])
-    near += pairs.diagonal_inf
-    close = (near < NEIGHBOUR_RADIUS).astype(float)
-    rows[14] = (close @ close).take(pairs.flat)
+    if n == 2:  # no third person: nobody between the two, no common neighbour
+        np.divide(BLOCK_CAP * dist, np.maximum(dist, 1e-9), out=rows[9])
+        rows[14] = 0.0
+    else:
+        # Third people strictly between the two (0 < along < |dz|^2 in the frame of i -> j;
+        # i itself sits at 0, j is left out): their distance from the segment.
+        seen = delta[pairs.i] * dz.conjugate()[:, None]  # (P, n)
+        between = (seen.real > 0.0) & (seen.real < length2[:, None])
+        between[pairs.rows, pairs.j] = False
+        offset = _minimum(np.where(between, np.abs(seen.imag), BLOCK_CAP * dist[:, None]), axis=1)
+        np.divide(offset, np.maximum(dist, 1e-9), out=rows[9])
+        near += pairs.diagonal_inf
+        close = (near < NEIGHBOUR_RADIUS).astype(float)
+        rows[14] = (close @ close).take(pairs.flat)
     rows[10] = float(dead > 0.0)
     np.multiply(dist, rows[2] + rows[3], out=rows[25])
     return pairs, rows, delta
@@ -964,13 +990,13 @@ def correlation_clustering(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray) 
     weights[i, j] = w
     weights[j, i] = w
     pairs = _pairs(n)
-    return _cluster(weights.take(pairs.flat), pairs)
+    return np.array(_cluster(weights.take(pairs.flat), pairs))
 
 
-def _cluster(pair_weights: np.ndarray, pairs: _Pairs) -> np.ndarray:
+def _cluster(pair_weights: np.ndarray, pairs: _Pairs) -> list[int]:
     """Correlation clustering of people whose pair weights are ``pair_weights`` (in
-    np.triu_indices order): labels (each a member's index) maximising the summed weight of
-    the pairs put together.
+    np.triu_indices order): labels (each a person's index, one per cluster) as a list,
+    maximising the summed weight of the pairs put together.
 
     An optimal clustering never puts together people from two components of the graph of
     positive weights (splitting such a cluster along the components removes only negative
@@ -980,7 +1006,9 @@ def _cluster(pair_weights: np.ndarray, pairs: _Pairs) -> np.ndarray:
     search (:func:`_greedy_clustering`).
     """
     n = len(pairs.diagonal)
-    labels = np.arange(n)
+    # Python lists: for a handful of people, per-element numpy indexing costs more than it
+    # saves.
+    labels = list(range(n))
     positive = (pair_weights > 0.0).nonzero()[0]
     if len(positive) == 0:
         return labels
@@ -1023,7 +1051,8 @@ def _cluster(pair_weights: np.ndarray, pairs: _Pairs) -> np.ndarray:
             index = np.array(members)
             inside = pair_weights[pairs.index[index[local.i], index[local.j]]]
             best = (together @ inside).argmax()
-            labels[index] = index[partition_labels[best]]
+            for a, label in zip(members, partition_labels[best].tolist()):
+                labels[a] = members[label]
     return labels
 
 
@@ -1243,11 +1272,16 @@ def _affinity_groups(
     logits = w[pairs.index]
     logits.flat[pairs.diagonal] = 0.0
     clusters = _cluster(w + bias, pairs)
-    counts = np.bincount(clusters, minlength=n)
-    sizable = (counts >= 2).nonzero()[0]  # labels of clusters of two or more
-    if len(sizable) == 0:
+    # Clusters of two or more, ordered by their first member.
+    first: dict[int, int] = {}
+    counts = [0] * n
+    for a, label in enumerate(clusters):
+        first.setdefault(label, a)
+        counts[label] += 1
+    sizable = sorted((a, label) for label, a in first.items() if counts[label] >= 2)
+    if not sizable:
         return np.zeros((0, n), dtype=bool), np.zeros(0, dtype=complex), np.zeros(0)
-    mask = _by_first_member(clusters == sizable[:, None])
+    mask = np.array([[label == s for label in clusters] for _, s in sizable])
     fc = f.conjugate()
     fc_slow = fc if f_slow is f else f_slow.conjugate()
     zf = np.array([z, f]).T
@@ -1275,8 +1309,11 @@ def _affinity_groups(
     for _ in range(MEMBER_ITERATIONS):
         scores = scores_of(mask)
         own = scores[0]
-        joined = _maximum(own, axis=0) > threshold
-        new = (own.argmax(axis=0) == pairs.people[: len(mask)]) & joined
+        if len(own) == 1:  # one group: its members are whoever clears the threshold
+            new = own > threshold
+        else:
+            joined = _maximum(own, axis=0) > threshold
+            new = (own.argmax(axis=0) == pairs.people[: len(mask)]) & joined
         new = new[_add(new, axis=1) >= 2]
         if new.shape == mask.shape and (new == mask).all():
             break
@@ -1354,13 +1391,17 @@ def _detect_affinity(
     # Each group's summed pair logits (with bias and hysteresis).
     inside = (mask[:, pairs.i] & mask[:, pairs.j]) @ (grouping + model.bias)
     centers_xy = centers.view(float).reshape(-1, 2)  # (x, y) rows: the complex parts
-    groups = [
-        DetectedGroup(row.nonzero()[0], centers_xy[k], float(radii[k]), -float(inside[k]))
-        for k, row in enumerate(mask)
-    ]
-    labels = _add(mask * np.arange(1, len(mask) + 1)[:, None], axis=0) - 1  # -1: no group
+    # Members and labels in Python: a few people, a group or two (the groups are disjoint).
+    labels = [-1] * n  # -1: no group
+    groups = []
+    for k, (row, radius, summed) in enumerate(zip(mask.tolist(), radii.tolist(), inside.tolist())):
+        members = [a for a in range(n) if row[a]]
+        for a in members:
+            labels[a] = k
+        groups.append(DetectedGroup(np.array(members), centers_xy[k], radius, -summed))
+    singletons = np.array([a for a in range(n) if labels[a] < 0], dtype=int)
     energy = -float(_add(inside))
-    detection = GroupDetection(groups, (labels < 0).nonzero()[0], labels, energy, quantum)
+    detection = GroupDetection(groups, singletons, np.array(labels), energy, quantum)
     return detection, w
 
 
