@@ -686,6 +686,8 @@ class _Pairs:
     diagonal_inf: np.ndarray  # (n, n) +inf on the diagonal, 0 elsewhere
     people: np.ndarray  # (n, 1) arange, a column
     both_rows: np.ndarray  # (2P,) i then j of every pair
+    first: tuple[int, ...]  # i as Python ints (for loops over the pairs)
+    second: tuple[int, ...]  # j as Python ints
 
 
 _PAIRS: dict[int, _Pairs] = {}
@@ -709,9 +711,12 @@ def _pairs(n: int) -> _Pairs:
             diagonal_inf,
             np.arange(n)[:, None],
             np.concatenate([i, j]),
+            tuple(i.tolist()),
+            tuple(j.tolist()),
         )
         for array in vars(table).values():
-            array.flags.writeable = False  # shared by every caller: read only
+            if isinstance(array, np.ndarray):
+                array.flags.writeable = False  # shared by every caller: read only
         _PAIRS[n] = table
     return table
 
@@ -1009,30 +1014,34 @@ def _cluster(pair_weights: np.ndarray, pairs: _Pairs) -> list[int]:
     # Python lists: for a handful of people, per-element numpy indexing costs more than it
     # saves.
     labels = list(range(n))
-    positive = (pair_weights > 0.0).nonzero()[0]
-    if len(positive) == 0:
-        return labels
-    firsts, seconds = pairs.i[positive].tolist(), pairs.j[positive].tolist()
+    firsts, seconds = pairs.first, pairs.second
+    # Components of the positive pairs (union-find, the smaller root wins).
     root = list(range(n))
-    for a, b in zip(firsts, seconds):
+    positive = []
+    for k, weight in enumerate(pair_weights.tolist()):
+        if weight > 0.0:
+            positive.append(k)
+            a, b = firsts[k], seconds[k]
+            while root[a] != a:
+                a = root[a]
+            while root[b] != b:
+                b = root[b]
+            if a != b:
+                root[max(a, b)] = min(a, b)
+    if not positive:
+        return labels
+    tops = []
+    for a in range(n):
         while root[a] != a:
             a = root[a]
-        while root[b] != b:
-            b = root[b]
-        if a != b:
-            root[max(a, b)] = min(a, b)
-    components: dict[int, list[int]] = {}
-    edges: dict[int, int] = {}
-    for a in firsts:
-        top = a
-        while root[top] != top:
-            top = root[top]
-        edges[top] = edges.get(top, 0) + 1
-    for a in sorted(set(firsts).union(seconds)):
-        top = a
-        while root[top] != top:
-            top = root[top]
-        components.setdefault(top, []).append(a)
+        tops.append(a)
+    edges = [0] * n  # positive pairs per component (by its root)
+    for k in positive:
+        edges[tops[firsts[k]]] += 1
+    components: dict[int, list[int]] = {}  # components with a positive pair: sorted members
+    for a, top in enumerate(tops):
+        if edges[top]:
+            components.setdefault(top, []).append(a)
     for top, members in components.items():
         m = len(members)
         if edges[top] == m * (m - 1) // 2:
@@ -1177,14 +1186,14 @@ def _member_rows(
         err -= dead
         np.maximum(err, 0.0, out=err)
     if fc_slow is fc:
-        out[4] = err
+        out[4:6] = err  # the smoothed facing's error and the smaller of the two: the same
     else:
         towards = v * fc_slow
         slow = np.abs(np.arctan2(towards.imag, towards.real, out=out[4]), out=out[4])
         if dead:
             slow -= dead
             np.maximum(slow, 0.0, out=slow)
-    np.minimum(err, out[4], out=out[5])
+        np.minimum(err, out[4], out=out[5])
     np.multiply(err, r, out=out[6])
     if weight is None or size is None:
         weight = mask.astype(float)
@@ -1281,7 +1290,8 @@ def _affinity_groups(
     sizable = sorted((a, label) for label, a in first.items() if counts[label] >= 2)
     if not sizable:
         return np.zeros((0, n), dtype=bool), np.zeros(0, dtype=complex), np.zeros(0)
-    mask = np.array([[label == s for label in clusters] for _, s in sizable])
+    rows = [[label == s for label in clusters] for _, s in sizable]
+    mask = np.array(rows)
     fc = f.conjugate()
     fc_slow = fc if f_slow is f else f_slow.conjugate()
     zf = np.array([z, f]).T
@@ -1314,13 +1324,14 @@ def _affinity_groups(
         else:
             joined = _maximum(own, axis=0) > threshold
             new = (own.argmax(axis=0) == pairs.people[: len(mask)]) & joined
-        new = new[_add(new, axis=1) >= 2]
-        if new.shape == mask.shape and (new == mask).all():
+        new_rows = [row for row in new.tolist() if sum(row) >= 2]  # groups of two or more
+        if new_rows == rows:
             break
         scores = None
-        if len(new) == 0:
-            return new, np.zeros(0, dtype=complex), np.zeros(0)
-        mask = _by_first_member(new)
+        if not new_rows:
+            return np.zeros((0, n), dtype=bool), np.zeros(0, dtype=complex), np.zeros(0)
+        mask = _by_first_member(np.array(new_rows))
+        rows = mask.tolist()
     # Merge two groups while a union explains its members better than its two parts: GCFF's
     # label cost prefers one o-space to two when the votes allow it; here every member of
     # the union must clear the threshold at the union's o-space centre and the members'
