@@ -181,7 +181,7 @@ class Perceiver:
             return self._crf_group(people, xy, yaw, detections)
         found = detect(xy[:, 0], xy[:, 1], yaw, self.group_params)
         return [
-            self._describe(people, [int(m) for m in g.members], g.center, "world-frame")
+            self._describe(people, g.members.tolist(), g.center, "world-frame")
             for g in found.groups
         ]
 
