@@ -124,6 +124,10 @@ class Group:
     # does, for the orientation regressor): the encodings then reuse it. It must be that
     # function's output for these keypoints.
     pose_encoding: np.ndarray | None = None
+    # Each pose's own box (x0, y0, x1, y1) [px] as pose_boxes gives it, when the caller
+    # already has it (the Perceiver does, from the single-pose encoding): the extended and
+    # geometric encodings then reuse it. It must be that function's output for these poses.
+    pose_boxes: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         kp = np.asarray(self.keypoints, dtype=np.float64)
@@ -151,6 +155,13 @@ class Group:
                     f"got {encoding.shape}"
                 )
             object.__setattr__(self, "pose_encoding", encoding)
+        if self.pose_boxes is not None:
+            boxes = np.asarray(self.pose_boxes, dtype=np.float64)
+            if boxes.shape != (len(kp), 4):
+                raise ValueError(
+                    f"pose_boxes must be ({len(kp)}, 4) for {len(kp)} poses, got {boxes.shape}"
+                )
+            object.__setattr__(self, "pose_boxes", boxes)
 
     def __len__(self) -> int:
         return len(self.keypoints)
@@ -173,7 +184,14 @@ def as_group(
     if isinstance(item, Group):
         if formation is None:
             return item
-        return Group(item.keypoints, item.image_size, formation, item.view_yaw, item.pose_encoding)
+        return Group(
+            item.keypoints,
+            item.image_size,
+            formation,
+            item.view_yaw,
+            item.pose_encoding,
+            item.pose_boxes,
+        )
     if isinstance(item, Detections):
         return Group(item.array(), tuple(item.image_size), formation)
     if isinstance(item, np.ndarray):
@@ -362,7 +380,8 @@ def _pose_boxes(kp: np.ndarray, min_score: float = CONFIDENCE_EDGES[0]) -> np.nd
 
 
 def _known(groups: list[Group], slots: list[np.ndarray], name: str) -> np.ndarray | None:
-    # A per-pose cache (view_yaw, pose_encoding) of the kept poses, if every group has it.
+    # A per-pose cache (view_yaw, pose_encoding, pose_boxes) of the kept poses, if every group
+    # has it.
     if not groups or any(getattr(g, name) is None for g in groups):
         return None
     values = [_take(getattr(g, name), k) for g, k in zip(groups, slots, strict=True)]
@@ -479,7 +498,8 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
             per_pose["descriptors"] = (
                 _descriptors(allkp) if encoding is None else encoding[:, -N_DESCRIPTORS:]
             )
-            per_pose["boxes"] = _pose_boxes(allkp)
+            boxes = _known(groups, slots, "pose_boxes")
+            per_pose["boxes"] = _pose_boxes(allkp) if boxes is None else boxes
         if self._geometric():
             per_pose["ground"], per_pose["yaw"] = self._pose_geometry(
                 allkp, groups, sizes, _known(groups, slots, "view_yaw"), encoding, per_pose["boxes"]
@@ -910,10 +930,16 @@ def single_pose_encoding(keypoints: np.ndarray) -> np.ndarray:
     """Poses ``(n, 17, 3)`` -> ``(n, 17 * 6 + 8)``: coordinates normalised to each pose's own box
     (as :func:`normalise_group` does for a group), one-hot labels and :func:`pose_descriptors`;
     the input of :class:`OrientationRegressor`. Vectorised over poses."""
+    return single_pose_encoding_and_boxes(keypoints)[0]
+
+
+def single_pose_encoding_and_boxes(keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`single_pose_encoding` of poses ``(n, 17, 3)`` and the :func:`pose_boxes` it
+    normalised them by, ``(n, 4)`` (what :class:`Group` ``pose_boxes`` takes)."""
     kp = clean_keypoints(np.asarray(keypoints).reshape(-1, N_KEYPOINTS, 3))
     n = len(kp)
     if n == 0:
-        return np.zeros((0, N_KEYPOINTS * 6 + N_DESCRIPTORS))
+        return np.zeros((0, N_KEYPOINTS * 6 + N_DESCRIPTORS)), np.zeros((0, 4))
     score = kp[:, :, 2]
     box = _pose_boxes(kp)  # each pose's own box, as group_box gives it
     lo, hi = box[:, :2], box[:, 2:]
@@ -928,7 +954,7 @@ def single_pose_encoding(keypoints: np.ndarray) -> np.ndarray:
     # reaches - and their one-hot rows, each in one call.
     onehot = _ONE_HOT[np.searchsorted(_EDGES, score, side="right")]
     desc = _descriptors(kp)
-    return np.concatenate([xy.reshape(n, -1), onehot.reshape(n, -1), desc], axis=1)
+    return np.concatenate([xy.reshape(n, -1), onehot.reshape(n, -1), desc], axis=1), box
 
 
 class OrientationRegressor(RegressorMixin, BaseEstimator):

@@ -88,6 +88,8 @@ class PersonEstimate:
     # The pose's perception.features.single_pose_encoding (the regressor's input), kept for
     # the classifiers that read the same encoding; None without the learned facing.
     pose_encoding: np.ndarray | None = None
+    # The pose's box as perception.features.pose_boxes gives it (the encoding's), likewise.
+    pose_box: np.ndarray | None = None
 
 
 _SOURCE_WEIGHT = {"depth": 1.0, "ankles": 0.8, "hips": 0.5}  # confidence of each position source
@@ -190,11 +192,11 @@ class GroundProjector:
         if not keep:
             return []
         kept = allkp[keep]
-        encoding = None
+        encoding = boxes = None
         if hasattr(self.orientation, "predict_encoded"):
-            from perception.features import single_pose_encoding
+            from perception.features import single_pose_encoding_and_boxes
 
-            encoding = single_pose_encoding(kept)
+            encoding, boxes = single_pose_encoding_and_boxes(kept)
             relative = self.orientation.predict_encoded(encoding)
         else:
             relative = self.orientation.predict(kept)
@@ -214,6 +216,7 @@ class GroundProjector:
                     poses[i],
                     rel,
                     None if encoding is None else encoding[k],
+                    None if boxes is None else boxes[k],
                 )
             )
         return people

@@ -235,20 +235,23 @@ class Perceiver:
         row with the predicted formation's one-hot appended - exactly the angle classifier's
         own encoding of the group with that formation (:func:`svm_route` checks that the two
         encodings agree), computed once. Joint: the 27-class SVM. The members' learned
-        view-relative facings and single-pose encodings go along with their keypoints, so
-        that the encoding runs neither the orientation regressor nor the single-pose encoding
-        a second time (the same regressor and function gave them: the features are the
-        same). Decisions only: calibrated probabilities would cost milliseconds a frame, so
-        the formation's confidence stays the members' mean pose confidence.
+        view-relative facings, single-pose encodings and pose boxes go along with their
+        keypoints, so that the encoding runs neither the orientation regressor nor the
+        single-pose encoding nor the boxes a second time (the same regressor and functions
+        gave them: the features are the same). Decisions only: calibrated probabilities
+        would cost milliseconds a frame, so the formation's confidence stays the members'
+        mean pose confidence.
         """
         keypoints = np.array([p.pose.keypoints for p in members])  # np.stack, cheaper
         view_yaw = [p.view_yaw for p in members]
         known = self._shared_view_yaw and all(v is not None for v in view_yaw)
         encoding = [p.pose_encoding for p in members]
+        boxes = [p.pose_box for p in members]
         group = Group(
             keypoints,
             view_yaw=np.array(view_yaw, dtype=float) if known else None,
             pose_encoding=None if any(e is None for e in encoding) else np.array(encoding),
+            pose_boxes=None if any(b is None for b in boxes) else np.array(boxes),
         )
         if self._route == "joint":
             return split_joint_label(self.models["joint"].predict([group])[0])

@@ -236,20 +236,29 @@ def test_batched_pose_functions_match_the_single_pose_ones() -> None:
 
 @pytest.mark.parametrize("encoding", ["extended", "geometric", "geometric_view"])
 def test_known_view_yaws_and_encodings_give_the_same_features(orientation, encoding) -> None:
-    from perception.features import single_pose_encoding
+    from perception.features import pose_boxes, single_pose_encoding, single_pose_encoding_and_boxes
 
     kp = np.concatenate([formation_poses("L-shaped"), formation_poses("triangle")])
+    kp[1, :4] = np.nan  # a pose to clean
+    kp[4, :, 2] = 0.1  # a dim pose: its box falls back to the scored keypoints
     enc = PoseFeatures(encoding=encoding, orientation=orientation, max_people=3).fit([kp])
-    view_yaw, pose_encoding = orientation.predict(kp), single_pose_encoding(kp)
-    cached = Group(kp, view_yaw=view_yaw, pose_encoding=pose_encoding)
+    view_yaw, (pose_encoding, boxes) = orientation.predict(kp), single_pose_encoding_and_boxes(kp)
+    np.testing.assert_array_equal(pose_encoding, single_pose_encoding(kp))
+    np.testing.assert_array_equal(boxes, pose_boxes(kp))
+    cached = Group(kp, view_yaw=view_yaw, pose_encoding=pose_encoding, pose_boxes=boxes)
     np.testing.assert_array_equal(enc.transform([cached]), enc.transform([Group(kp)]))
+    two = [cached, Group(kp[:3], pose_encoding=pose_encoding[:3], pose_boxes=boxes[:3])]
+    np.testing.assert_array_equal(enc.transform(two), enc.transform([Group(kp), Group(kp[:3])]))
     with pytest.raises(ValueError, match="view yaws"):
         Group(kp, view_yaw=view_yaw[:1])
     with pytest.raises(ValueError, match="pose_encoding"):
         Group(kp, pose_encoding=pose_encoding[:, :5])
+    with pytest.raises(ValueError, match="pose_boxes"):
+        Group(kp, pose_boxes=boxes[:2])
     # with_formations keeps them
     kept = with_formations([cached], ["L-shaped"])[0]
     assert kept.view_yaw is not None and kept.pose_encoding is not None
+    assert kept.pose_boxes is not None
 
 
 def test_mirror_flips_the_image_and_swaps_left_and_right() -> None:
