@@ -1059,11 +1059,15 @@ def _mlp_forward(scaler: Any, mlp: Any, Z: np.ndarray) -> np.ndarray:
     # validation costs milliseconds per call, far more than the arithmetic for a few people.
     if mlp.activation != "relu" or mlp.out_activation_ != "identity":
         return mlp.predict(scaler.transform(Z)).reshape(len(Z), -1)
-    z = (Z - scaler.mean_) / scaler.scale_
+    # In place where a fresh array is at hand: the same operations, fewer allocations.
+    z = np.subtract(Z, scaler.mean_)
+    z /= scaler.scale_
+    last = len(mlp.coefs_) - 1
     for k, (w, b) in enumerate(zip(mlp.coefs_, mlp.intercepts_, strict=True)):
-        z = z @ w + b
-        if k < len(mlp.coefs_) - 1:
-            z = np.maximum(z, 0.0)  # relu, MLPRegressor's default hidden activation
+        z = z @ w
+        z += b
+        if k < last:
+            np.maximum(z, 0.0, out=z)  # relu, MLPRegressor's default hidden activation
     return z
 
 
