@@ -274,6 +274,8 @@ class Perceiver:
         seen = [i for i, g in enumerate(groups) if g.confidence >= WELL_SEEN] or list(
             range(len(groups))
         )
+        if len(seen) == 1:  # the usual frame: no distance to compare
+            return seen[0]
         return min(seen, key=lambda i: float(np.hypot(*groups[i].center)))
 
 
