@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from _pinned import assert_pinned
 
 PINNED = Path(__file__).resolve().parent / "data" / "groups_pinned.json"
 
@@ -154,10 +155,7 @@ def test_the_pinned_scenes_are_the_recorded_ones(runs):
 @pytest.mark.parametrize("mode", ["detect", "cv", "tracker"])
 def test_detection_gives_the_pinned_outputs_bitwise(runs, mode):
     pinned, now = runs
-    if now["inputs"] != pinned["inputs"]:
-        pytest.fail("inputs changed; see test_the_pinned_scenes_are_the_recorded_ones")
-    for k, (want, got) in enumerate(zip(pinned[mode], now[mode], strict=True)):
-        assert got == want, f"{mode} scene {k}"
+    assert_pinned(pinned, now, mode, "scene")
 
 
 if __name__ == "__main__":

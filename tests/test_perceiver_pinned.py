@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from _pinned import assert_pinned
 
 PINNED = Path(__file__).resolve().parent / "data" / "perceiver_pinned.json"
 
@@ -125,10 +126,7 @@ def test_the_pinned_frames_are_the_recorded_ones(runs):
 @pytest.mark.parametrize("mode", ["world", "crf", "point_target"])
 def test_the_perceiver_gives_the_pinned_outputs_bitwise(runs, mode):
     pinned, now = runs
-    if now["inputs"] != pinned["inputs"]:
-        pytest.fail("inputs changed; see test_the_pinned_frames_are_the_recorded_ones")
-    for k, (want, got) in enumerate(zip(pinned[mode], now[mode], strict=True)):
-        assert got == want, f"{mode} frame {k}"
+    assert_pinned(pinned, now, mode, "frame")
 
 
 if __name__ == "__main__":
