@@ -93,11 +93,22 @@ class PersonEstimate:
 
 
 _SOURCE_WEIGHT = {"depth": 1.0, "ankles": 0.8, "hips": 0.5}  # confidence of each position source
+_ENCODER: list[Any] = []  # perception.features.single_pose_encoding_and_boxes, once imported
 
 
-def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Median over axis 1 of ``values (n, k, c)`` where ``mask (n, k)``; NaN where none is.
-    The masked values must be finite.
+def _single_pose_encoding_and_boxes() -> Any:
+    # Imported on first use (perception.features pulls in scikit-learn, which the geometric
+    # rules do not need), then kept: the import statement costs a few microseconds a frame.
+    if not _ENCODER:
+        from perception.features import single_pose_encoding_and_boxes
+
+        _ENCODER.append(single_pose_encoding_and_boxes)
+    return _ENCODER[0]
+
+
+def _masked_median(values: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """Median over axis 1 of ``values (n, k, c)`` where ``mask (n, k)``, NaN where none is,
+    and each row's count of masked values. The masked values must be finite.
 
     The same numbers as ``np.median`` of each row's masked values: the middle of the sorted
     values, the mean of the two middle ones for an even count."""
@@ -109,7 +120,10 @@ def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     # A row with nothing masked reads inf twice (inf, no warning) and is NaN below; finite
     # masked values give finite means: no np.errstate needed (it costs more than the sum).
     median = (low + high) / 2.0
-    return np.where((count > 0)[:, None], median, np.nan)
+    counts = count.tolist()
+    if 0 in counts:  # rare: the usual frame has every row masked somewhere
+        median[count == 0] = np.nan
+    return median, counts
 
 
 def _rotation(pitch: float) -> np.ndarray:
@@ -141,6 +155,7 @@ class GroundProjector:
         self.orientation = orientation
         self.rot = _rotation(mount.pitch)
         self.origin = np.array([mount.forward, 0.0, mount.height])
+        self._origin_xy = self.origin[:2].copy()  # read every frame: sliced once
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
@@ -191,12 +206,10 @@ class GroundProjector:
         keep = [i for i, src in enumerate(sources) if src]
         if not keep:
             return []
-        kept = allkp[keep]
+        kept = allkp if len(keep) == len(poses) else allkp[keep]
         encoding = boxes = None
         if hasattr(self.orientation, "predict_encoded"):
-            from perception.features import single_pose_encoding_and_boxes
-
-            encoding, boxes = single_pose_encoding_and_boxes(kept)
+            encoding, boxes = _single_pose_encoding_and_boxes()(kept)
             relative = self.orientation.predict_encoded(encoding)
         else:
             relative = self.orientation.predict(kept)
@@ -229,14 +242,15 @@ class GroundProjector:
         as :meth:`estimate` finds them, vectorised over the poses."""
         kp = np.asarray(keypoints, dtype=np.float64).reshape(-1, 17, 3)
         n = len(kp)
-        ok = np.logical_and.reduce(np.isfinite(kp), axis=2) & (kp[:, :, 2] >= MIN_SCORE)
-        seen = np.logical_or.reduce(ok, axis=1).tolist()
-        centres = np.full((n, 2), np.nan)
-        sources = [""] * n
         if depth is not None and n:
             h, w = depth.shape
-            body_ok = ok[:, _BODY]
-            uv = np.where(body_ok[..., None], kp[:, _BODY, :2], 0.0)  # (n, 9, 2)
+            # Only the body keypoints a depth position reads; the whole pose's usable
+            # keypoints only for a pose without depth (the same test either way).
+            body = kp[:, _BODY]  # (n, 9, 3)
+            body_ok = np.logical_and.reduce(np.isfinite(body), axis=2) & (
+                body[:, :, 2] >= MIN_SCORE
+            )
+            uv = np.where(body_ok[..., None], body[:, :, :2], 0.0)  # (n, 9, 2)
             # Pixel columns and rows at once, clipped to the image (np.clip's Python wrapper
             # costs more than the two ufuncs it calls).
             pixel = np.minimum(np.maximum(uv.astype(int), 0), (w - 1, h - 1))
@@ -245,11 +259,16 @@ class GroundProjector:
             rays = self.rays(uv.reshape(-1, 2)).reshape(n, len(_BODY), 3)[..., :2]
             # Depth sees the surface: the axis lies a little further along each ray.
             length = np.sqrt(np.add.reduce(rays * rays, axis=2, keepdims=True))
-            axis = (self.origin[:2] + rays * d[..., None]) + SURFACE_TO_CENTRE * (rays / length)
-            found = _masked_median(axis, good)
-            has_depth = np.logical_or.reduce(good, axis=1)
-            centres[has_depth] = found[has_depth]
-            sources = ["depth" if d else "" for d in has_depth.tolist()]
+            axis = (self._origin_xy + rays * d[..., None]) + SURFACE_TO_CENTRE * (rays / length)
+            centres, counts = _masked_median(axis, good)  # NaN where no depth
+            sources = ["depth" if c else "" for c in counts]
+            if "" not in sources:  # the usual frame: every pose placed from depth
+                return centres, sources
+        else:
+            centres = np.full((n, 2), np.nan)
+            sources = [""] * n
+        ok = np.logical_and.reduce(np.isfinite(kp), axis=2) & (kp[:, :, 2] >= MIN_SCORE)
+        seen = np.logical_or.reduce(ok, axis=1).tolist()
         for i in range(n):
             if not sources[i] and seen[i]:
                 centre, source = self._plane_position(kp[i], ok[i])
