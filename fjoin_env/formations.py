@@ -230,7 +230,7 @@ class _Ring:
         tolerance: float = JOIN_GAP_TOLERANCE,
     ) -> np.ndarray:
         # joining_spots' rule (module docstring); Python floats for the few gaps' scalars.
-        order = np.argsort(-self.width, kind="stable").tolist()
+        order = (-self.width).argsort(kind="stable").tolist()  # np.argsort without its wrapper
         start, width = self.start.tolist(), self.width.tolist()
         widest = width[order[0]]
         cx, cy = float(self.center[0]), float(self.center[1])
@@ -247,13 +247,15 @@ class _Ring:
     def clear_radius(self, u: np.ndarray, start: float, clearance: float) -> float:
         # Closed form of the smallest r >= start with |c + r u - p_i| >= clearance for every
         # member.
+        # (The reductions as ufunc methods: .any() and .max() add Python wrappers.)
         radius = max(start, 0.3)
         along = self.rel @ u
         across2 = self.rel_sq - along * along
-        inside = across2 < clearance**2
-        if inside.any():
-            reach = along[inside] + np.sqrt(clearance**2 - across2[inside])
-            radius = max(radius, float(reach.max()))
+        clearance2 = clearance**2
+        inside = across2 < clearance2
+        if np.logical_or.reduce(inside):
+            reach = along[inside] + np.sqrt(clearance2 - across2[inside])
+            radius = max(radius, float(np.maximum.reduce(reach)))
         return radius
 
 

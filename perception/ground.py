@@ -112,7 +112,8 @@ def _masked_median(values: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, li
 
     The same numbers as ``np.median`` of each row's masked values: the middle of the sorted
     values, the mean of the two middle ones for an even count."""
-    ordered = np.sort(np.where(mask[..., None], values, np.inf), axis=1)  # masked go last
+    ordered = np.where(mask[..., None], values, np.inf)  # masked go last once sorted
+    ordered.sort(axis=1)  # in place: np.sort's wrapper would copy the fresh array first
     count = np.add.reduce(mask, axis=1)
     rows = np.arange(len(values))
     low = ordered[rows, np.maximum(count - 1, 0) // 2]
