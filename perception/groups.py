@@ -686,6 +686,7 @@ class _Pairs:
     diagonal_inf: np.ndarray  # (n, n) +inf on the diagonal, 0 elsewhere
     people: np.ndarray  # (n, 1) arange, a column
     both_rows: np.ndarray  # (2P,) i then j of every pair
+    not_second: np.ndarray  # (P, n) bool: False at (pair, its second person) only
     first: tuple[int, ...]  # i as Python ints (for loops over the pairs)
     second: tuple[int, ...]  # j as Python ints
 
@@ -711,6 +712,7 @@ def _pairs(n: int) -> _Pairs:
             diagonal_inf,
             np.arange(n)[:, None],
             np.concatenate([i, j]),
+            np.arange(n) != j[:, None],
             tuple(i.tolist()),
             tuple(j.tolist()),
         )
@@ -761,8 +763,11 @@ def _facing_rows(
     gaps = np.abs(_STRIDES * (both[0] - both[1]) - dz, out=out[3:6])
     np.minimum(err[0, 1], err[1, 1], out=out[0])
     out[1] = worse[1]
-    _add(np.cos(err[:, 1]), axis=0, out=out[2])
-    _minimum(gaps, axis=0, out=out[6])
+    # Reductions over two and three rows as the binary ufuncs they chain (the same
+    # operations in the same order, without the reduction's set-up).
+    cos = np.cos(err[:, 1])
+    np.add(cos[0], cos[1], out=out[2])
+    np.minimum(np.minimum(gaps[0], gaps[1]), gaps[2], out=out[6])
     out[7] = (both[0] * frames[1]).real
     out[8] = worse[pick, pairs.rows]
     # |dz + s (f_i + f_j)| / 2: the candidate's distance from i.
@@ -799,7 +804,7 @@ def _pair_rows(
         # i itself sits at 0, j is left out): their distance from the segment.
         seen = delta[pairs.i] * dz.conjugate()[:, None]  # (P, n)
         between = (seen.real > 0.0) & (seen.real < length2[:, None])
-        between[pairs.rows, pairs.j] = False
+        between &= pairs.not_second  # j itself is not between i and j
         offset = _minimum(np.where(between, np.abs(seen.imag), BLOCK_CAP * dist[:, None]), axis=1)
         np.divide(offset, np.maximum(dist, 1e-9), out=rows[9])
         near += pairs.diagonal_inf
@@ -1411,7 +1416,8 @@ def _detect_affinity(
             labels[a] = k
         groups.append(DetectedGroup(np.array(members), centers_xy[k], radius, -summed))
     singletons = np.array([a for a in range(n) if labels[a] < 0], dtype=int)
-    energy = -float(_add(inside))
+    # One group (the usual frame): the sum is its own summed logits.
+    energy = groups[0].cost if len(groups) == 1 else -float(_add(inside))
     detection = GroupDetection(groups, singletons, np.array(labels), energy, quantum)
     return detection, w
 
