@@ -45,6 +45,10 @@ _ANKLES = (KEYPOINT_INDEX["left_ankle"], KEYPOINT_INDEX["right_ankle"])
 _TORSO = _SHOULDERS + _HIPS
 _HEAD = (_NOSE,) + _EYES + _EARS
 _BODY = np.array(_TORSO + _HEAD)  # what a depth position is read from
+# Constants met by arrays every frame, as 0-d float64 arrays: the same numbers (the same loops
+# run) without numpy converting a Python scalar at each call.
+_MIN_SCORE, _MIN_DEPTH = np.array(MIN_SCORE), np.array(0.05)
+_SURFACE_TO_CENTRE, _ZERO, _TWO, _INF = (np.array(v) for v in (SURFACE_TO_CENTRE, 0.0, 2.0, np.inf))
 
 
 @dataclass(frozen=True)
@@ -112,7 +116,7 @@ def _masked_median(values: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, li
 
     The same numbers as ``np.median`` of each row's masked values: the middle of the sorted
     values, the mean of the two middle ones for an even count."""
-    ordered = np.where(mask[..., None], values, np.inf)  # masked go last once sorted
+    ordered = np.where(mask[..., None], values, _INF)  # masked go last once sorted
     ordered.sort(axis=1)  # in place: np.sort's wrapper would copy the fresh array first
     count = np.add.reduce(mask, axis=1)
     rows = np.arange(len(values))
@@ -120,7 +124,7 @@ def _masked_median(values: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, li
     high = ordered[rows, count // 2]
     # A row with nothing masked reads inf twice (inf, no warning) and is NaN below; finite
     # masked values give finite means: no np.errstate needed (it costs more than the sum).
-    median = (low + high) / 2.0
+    median = (low + high) / _TWO
     counts = count.tolist()
     if 0 in counts:  # rare: the usual frame has every row masked somewhere
         median[count == 0] = np.nan
@@ -249,18 +253,18 @@ class GroundProjector:
             # keypoints only for a pose without depth (the same test either way).
             body = kp[:, _BODY]  # (n, 9, 3)
             body_ok = np.logical_and.reduce(np.isfinite(body), axis=2) & (
-                body[:, :, 2] >= MIN_SCORE
+                body[:, :, 2] >= _MIN_SCORE
             )
-            uv = np.where(body_ok[..., None], body[:, :, :2], 0.0)  # (n, 9, 2)
+            uv = np.where(body_ok[..., None], body[:, :, :2], _ZERO)  # (n, 9, 2)
             # Pixel columns and rows at once, clipped to the image (np.clip's Python wrapper
             # costs more than the two ufuncs it calls).
             pixel = np.minimum(np.maximum(uv.astype(int), 0), (w - 1, h - 1))
             d = depth[pixel[..., 1], pixel[..., 0]].astype(float)
-            good = body_ok & np.isfinite(d) & (d > 0.05)
+            good = body_ok & np.isfinite(d) & (d > _MIN_DEPTH)
             rays = self.rays(uv.reshape(-1, 2)).reshape(n, len(_BODY), 3)[..., :2]
             # Depth sees the surface: the axis lies a little further along each ray.
             length = np.sqrt(np.add.reduce(rays * rays, axis=2, keepdims=True))
-            axis = (self._origin_xy + rays * d[..., None]) + SURFACE_TO_CENTRE * (rays / length)
+            axis = (self._origin_xy + rays * d[..., None]) + _SURFACE_TO_CENTRE * (rays / length)
             centres, counts = _masked_median(axis, good)  # NaN where no depth
             sources = ["depth" if c else "" for c in counts]
             if "" not in sources:  # the usual frame: every pose placed from depth

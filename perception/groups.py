@@ -728,6 +728,13 @@ def _pairs(n: int) -> _Pairs:
 _CANDIDATE_STRIDES = np.array([PAIR_STRIDES[0], 0.0, PAIR_STRIDES[1], PAIR_STRIDES[2]])[:, None]
 # Reductions called as ufunc methods: the ndarray methods and np.* wrappers add Python calls.
 _add, _minimum, _maximum = np.add.reduce, np.minimum.reduce, np.maximum.reduce
+# Constants met by arrays every call, as 0-d float64 arrays: the same numbers as the Python
+# floats (the same loops run), without numpy converting a Python scalar each time (~0.2 us).
+_ZERO, _HALF, _MINUS_ONE, _INF = np.array(0.0), np.array(0.5), np.array(-1.0), np.array(np.inf)
+_SMALL = np.array(1e-9)  # [m] the smallest length divided by
+_BLOCK_CAP, _NEIGHBOUR_RADIUS = np.array(BLOCK_CAP), np.array(NEIGHBOUR_RADIUS)
+_TIE_0D, _OSPACE_STRIDE_MIN = np.array(_TIE), np.array(OSPACE_STRIDE_MIN)
+_IMAGINARY_UNIT = np.array(1j)
 
 
 def _facing_rows(
@@ -751,7 +758,7 @@ def _facing_rows(
     both = f.take(pairs.both_rows).reshape(2, -1)  # (2, P): f_i, f_j
     frames = both.conjugate()  # rotations into i's and j's facing frames
     towards = dz * frames  # (2, P): i -> j in i's frame, then (negated below) j -> i in j's
-    towards[1] *= -1.0
+    towards[1] *= _MINUS_ONE
     # (2, 4, P): from i, then from j, towards the candidates (strides _CANDIDATE_STRIDES).
     q = towards[:, None, :] + _CANDIDATE_STRIDES * ((both[0] + both[1]) * frames)[:, None, :]
     err = np.abs(np.arctan2(q.imag, q.real))
@@ -771,7 +778,7 @@ def _facing_rows(
     out[7] = (both[0] * frames[1]).real
     out[8] = worse[pick, pairs.rows]
     # |dz + s (f_i + f_j)| / 2: the candidate's distance from i.
-    np.multiply(np.abs(q[0, pick, pairs.rows]), 0.5, out=out[9])
+    np.multiply(np.abs(q[0, pick, pairs.rows]), _HALF, out=out[9])
 
 
 def _pair_rows(
@@ -797,18 +804,18 @@ def _pair_rows(
     rows[0] = dist
     length2 = np.multiply(dist, dist, out=rows[1])
     if n == 2:  # no third person: nobody between the two, no common neighbour
-        np.divide(BLOCK_CAP * dist, np.maximum(dist, 1e-9), out=rows[9])
+        np.divide(_BLOCK_CAP * dist, np.maximum(dist, _SMALL), out=rows[9])
         rows[14] = 0.0
     else:
         # Third people strictly between the two (0 < along < |dz|^2 in the frame of i -> j;
         # i itself sits at 0, j is left out): their distance from the segment.
         seen = delta[pairs.i] * dz.conjugate()[:, None]  # (P, n)
-        between = (seen.real > 0.0) & (seen.real < length2[:, None])
+        between = (seen.real > _ZERO) & (seen.real < length2[:, None])
         between &= pairs.not_second  # j itself is not between i and j
-        offset = _minimum(np.where(between, np.abs(seen.imag), BLOCK_CAP * dist[:, None]), axis=1)
-        np.divide(offset, np.maximum(dist, 1e-9), out=rows[9])
+        offset = _minimum(np.where(between, np.abs(seen.imag), _BLOCK_CAP * dist[:, None]), axis=1)
+        np.divide(offset, np.maximum(dist, _SMALL), out=rows[9])
         near += pairs.diagonal_inf
-        close = (near < NEIGHBOUR_RADIUS).astype(float)
+        close = (near < _NEIGHBOUR_RADIUS).astype(float)
         rows[14] = (close @ close).take(pairs.flat)
     rows[10] = float(dead > 0.0)
     np.multiply(dist, rows[2] + rows[3], out=rows[25])
@@ -1138,7 +1145,7 @@ def _ospace(zf: np.ndarray, weight: np.ndarray, size: np.ndarray) -> np.ndarray:
     0/1; ``size`` its row sums, ``(G, 1)``); ``zf`` ``(n, 2)``: complex positions, facings."""
     sums = (weight @ zf) / size  # (G, 2): centroid, mean facing
     spread = _add(np.abs(zf[:, 0] - sums[:, 0:1]) * weight, axis=1) / size[:, 0]
-    return sums[:, 0] + np.maximum(spread, OSPACE_STRIDE_MIN) * sums[:, 1]
+    return sums[:, 0] + np.maximum(spread, _OSPACE_STRIDE_MIN) * sums[:, 1]
 
 
 def ospace_centers(
@@ -1211,18 +1218,18 @@ def _member_rows(
     count = np.subtract(size, weight, out=out[9])  # members other than this person (>= 1)
     np.divide(weight @ logits, count, out=out[7])
     # The weakest pair logit to another member (oneself: the +inf diagonal of logits_inf).
-    _minimum(np.where(mask[:, None, :], logits_inf, np.inf), axis=2, out=out[8])
+    _minimum(np.where(mask[:, None, :], logits_inf, _INF), axis=2, out=out[8])
     # Visibility: person k nearer the centre than person a whose projection on the line
     # a -> centre falls between them (along = (k - a) . (centre - a) in (0, |v| (|v| - _TIE));
     # nearer the centre already makes along > 0); its distance from that line. The margin
     # matters: the other member of a pair projects exactly onto the pair's centre (the
     # centre lies on the circle over the two), which must not count as in between.
     seen = delta * v.conjugate()[:, :, None]  # (G, a, k)
-    short = r - _TIE
+    short = r - _TIE_0D
     between = r[:, None, :] < short[:, :, None]
     between &= seen.real < (r * short)[:, :, None]
-    offset = _minimum(np.where(between, np.abs(seen.imag), BLOCK_CAP * r[:, :, None]), axis=2)
-    np.divide(offset, np.maximum(r, 1e-9), out=out[10])
+    offset = _minimum(np.where(between, np.abs(seen.imag), _BLOCK_CAP * r[:, :, None]), axis=2)
+    np.divide(offset, np.maximum(r, _SMALL), out=out[10])
     return out, ring[:, 0]
 
 
@@ -1388,8 +1395,8 @@ def _detect_affinity(
         labels = np.full(n, -1, dtype=int)
         return GroupDetection([], np.arange(n), labels, 0.0, quantum), np.zeros(0)
     z = xy @ _TO_COMPLEX
-    f = np.exp(1j * theta)
-    f_slow = f if theta_slow is None else np.exp(1j * theta_slow)
+    f = np.exp(_IMAGINARY_UNIT * theta)
+    f_slow = f if theta_slow is None else np.exp(_IMAGINARY_UNIT * theta_slow)
     pairs, rows, delta = _pair_rows(z, f, quantum, None if theta_slow is None else f_slow)
     q = int(quantum > 0.0)
     w = model._pair_weights[q] @ rows + model._pair_biases[q]  # type: ignore[attr-defined]
