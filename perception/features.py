@@ -38,6 +38,12 @@ group descriptors and, for each pair of slots, the turn between their facings an
 distance. ``encoding="geometric_view"`` adds eight cues of how the camera sees the group as a
 whole (:func:`group_view`): the camera's bearing from the centroid against the members' mean
 facing - what the paper's viewing angle measures - and the line through the members.
+``encoding="geometric_ring"`` adds sixteen cues of the members' ring round their o-space centre
+(:func:`group_ring`): where a member the camera does not see would stand in the ring's open
+side and whether the camera could see them there (behind a seen member, outside the image),
+the members' spread along and across the line of sight, and the open side against the
+camera's bearing. A triangle with one member hidden looks like an L-shaped pair; these tell
+the two apart where the hidden place is in plain view.
 
 Mirror images: a horizontally flipped group (:func:`mirror_group`) is as likely as the
 original, which doubles training data for free (``SVMClassifier(mirror=...)``).
@@ -70,8 +76,10 @@ CONFIDENCE_LABELS: tuple[str, ...] = ("low", "medium", "high", "very_high")
 CONFIDENCE_EDGES: tuple[float, ...] = (0.25, 0.5, 0.75)  # upper edges of low, medium, high
 DEFAULT_IMAGE_SIZE: tuple[int, int] = (640, 480)  # (width, height) [px], the ego camera's default
 COORD_CLIP = 3.0  # [group box heights] normalised coordinates are clipped to +-this
-ENCODINGS: tuple[str, ...] = ("paper", "extended", "geometric", "geometric_view")
-GEOMETRIC_ENCODINGS: tuple[str, ...] = ("geometric", "geometric_view")  # need a regressor
+ENCODINGS: tuple[str, ...] = ("paper", "extended", "geometric", "geometric_view", "geometric_ring")
+# Encodings that need the orientation regressor (and read the ground).
+GEOMETRIC_ENCODINGS: tuple[str, ...] = ("geometric", "geometric_view", "geometric_ring")
+VIEW_ENCODINGS: tuple[str, ...] = ("geometric_view", "geometric_ring")  # with group_view
 LABEL_ENCODINGS: tuple[str, ...] = ("onehot", "ordinal")
 N_DESCRIPTORS = 8  # per-person orientation descriptors of the extended encoding
 SINGLE_POSE_WIDTH = N_KEYPOINTS * 6 + N_DESCRIPTORS  # columns of single_pose_encoding
@@ -83,6 +91,16 @@ _VIEW_NAMES = (
     "view_cos", "view_sin", "view_fold", "facing_agreement",
     "line_cos2", "line_sin2", "span", "range",
 )  # fmt: skip
+# Where in the open side an unseen member is looked for: the middle and a mirror pair round it
+# (group_ring orders the pair, so these three fractions are what it is written for).
+RING_CANDIDATES = (0.25, 0.5, 0.75)
+_RING_NAMES = (
+    *(f"hidden{k}_{q}" for k in range(len(RING_CANDIDATES)) for q in ("sep", "outside")),
+    "open_fraction", "depth_spread", "lateral_spread", "ring_radius",
+    "open_cos", "open_sin", "open_fold", "facing_side_cos", "facing_side_sin", "facing_side",
+)  # fmt: skip
+RING_REACH = 0.75  # [m] how far ahead of a member the o-space centre is taken (a ring radius)
+_TWO_PI = 2.0 * math.pi
 _PAIRS = ((0, 1), (0, 2), (1, 2))
 _PAIR_FIRST = np.array([a for a, _ in _PAIRS])
 _PAIR_SECOND = np.array([b for _, b in _PAIRS])
@@ -414,7 +432,7 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
 
     Parameters
     ----------
-    encoding : "paper" or "extended" (see the module docstring).
+    encoding : one of :data:`ENCODINGS` (see the module docstring).
     max_people : person slots; 3 covers the paper's formations (a triangle has three members).
     label_encoding : "onehot" (4 columns per keypoint) or "ordinal" (one column, 0..1).
     formation_feature : append a one-hot of each group's ``formation`` (it must be set).
@@ -591,8 +609,10 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
             names += ["group_people", "group_aspect"]
         if self._geometric():
             names += [f"pair{a}{b}_{q}" for a, b in _PAIRS for q in ("cos", "sin", "dist")]
-        if self.encoding == "geometric_view":
+        if self.encoding in VIEW_ENCODINGS:
             names += list(_VIEW_NAMES)
+        if self.encoding == "geometric_ring":
+            names += list(_RING_NAMES)
         if self.formation_feature:
             names += [f"formation_{f}" for f in self.formations]
         return names
@@ -640,10 +660,17 @@ class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
         if self._geometric():
             row[at : at + len(pairs)] = pairs
             at += len(pairs)
-        if self.encoding == "geometric_view" and n:
-            row[at : at + len(_VIEW_NAMES)] = group_view(per_pose["ground"], per_pose["yaw"])
-        if self.encoding == "geometric_view":
+        if self.encoding in VIEW_ENCODINGS:
+            if n:
+                row[at : at + len(_VIEW_NAMES)] = group_view(per_pose["ground"], per_pose["yaw"])
             at += len(_VIEW_NAMES)
+        if self.encoding == "geometric_ring":
+            if n:
+                camera = self.camera or _DEFAULT_CAMERA
+                row[at : at + len(_RING_NAMES)] = group_ring(
+                    per_pose["ground"], per_pose["yaw"], math.radians(camera.hfov_deg) / 2.0
+                )
+            at += len(_RING_NAMES)
         if self.formation_feature:
             row[at : at + len(self.formations)] = self._formation_onehot(group.formation)
 
@@ -703,31 +730,159 @@ def group_view(ground: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     facing's length (near 1 side by side, near 0 face to face), for face-to-face pairs the
     line through the two members farthest apart against the bearing (cosine and sine of twice
     the angle: a line has no direction), their distance [m], and the centroid's range [m].
+
+    Python floats throughout (as :func:`group_ring`): numpy's cost per call would outweigh
+    the arithmetic on a few members.
     """
-    n = len(ground)
-    centre = _add(ground, axis=0) / n
-    to_camera = np.arctan2(-centre[1], -centre[0])
-    cos_sum, sin_sum = _add(np.cos(yaw)), _add(np.sin(yaw))
-    rel = np.angle(np.exp(1j * (to_camera - np.arctan2(sin_sum, cos_sum))))
+    points = np.asarray(ground, dtype=np.float64).reshape(-1, 2).tolist()
+    yaws = np.asarray(yaw, dtype=np.float64).reshape(-1).tolist()
+    n = len(points)
+    sum_x = sum_y = cos_sum = sin_sum = 0.0
+    for (x, y), a in zip(points, yaws, strict=True):
+        sum_x += x
+        sum_y += y
+        cos_sum += math.cos(a)
+        sin_sum += math.sin(a)
+    cx, cy = sum_x / n, sum_y / n
+    to_camera = math.atan2(-cy, -cx)
+    rel = math.remainder(to_camera - math.atan2(sin_sum, cos_sum), _TWO_PI)
     line2, span = 0.0, 0.0
     if n >= 2:
-        apart = ground[:, None, :] - ground[None, :, :]
-        i, j = divmod(int(np.argmax(_add(apart * apart, axis=2))), n)
-        v = apart[i, j]
-        line2 = 2.0 * (to_camera - np.arctan2(v[1], v[0]))
-        span = float(np.hypot(v[0], v[1]))
+        # The two members farthest apart (the first such pair in (0, 1), (0, 2), (1, 2) ...
+        # order), v from the second to the first.
+        best, vx, vy = -1.0, 0.0, 0.0
+        for i in range(n):
+            xi, yi = points[i]
+            for j in range(i + 1, n):
+                dx, dy = xi - points[j][0], yi - points[j][1]
+                if dx * dx + dy * dy > best:
+                    best, vx, vy = dx * dx + dy * dy, dx, dy
+        line2 = 2.0 * (to_camera - math.atan2(vy, vx))
+        span = math.hypot(vx, vy)
     return np.array(
         [
-            np.cos(rel),
-            np.sin(rel),
-            abs(rel) / np.pi,
-            np.hypot(cos_sum, sin_sum) / n,
-            np.cos(line2),
-            np.sin(line2),
+            math.cos(rel),
+            math.sin(rel),
+            abs(rel) / math.pi,
+            math.hypot(cos_sum, sin_sum) / n,
+            math.cos(line2),
+            math.sin(line2),
             span,
-            np.hypot(centre[0], centre[1]),
+            math.hypot(cx, cy),
         ]
     )
+
+
+def group_ring(ground: np.ndarray, yaw: np.ndarray, half_fov: float) -> np.ndarray:
+    """The members' ring round their o-space centre as the camera sees it: ``(16,)``.
+
+    From the members' ground positions ``(n, 2)`` [m] and yaws ``(n,)`` [rad] in the robot
+    frame (camera at the origin, looking along +x, ``half_fov`` [rad] to either side):
+
+    * the o-space centre ``c``: the mean of the points :data:`RING_REACH` ahead of each member
+      (where their facings meet for a ring of that radius); for three members the circle
+      through them instead, when it lies within 0.6 m of that (positions are surer than yaws);
+    * the ring's *open side*: the widest gap between the members' directions round ``c``
+      (the whole circle for one member);
+    * at :data:`RING_CANDIDATES` of the way through the open side, on the ring (the members'
+      mean distance from ``c``, 0.4-1.2 m), a place where a member the camera does not see
+      could stand (the nearer to the camera of the outer two first, the middle one, the
+      farther: the same order in a mirror image); for each, ``sep``: how far [m] it lies
+      sideways from the line of sight of
+      the nearest seen member at least 0.2 m nearer the camera (1.5 when none is: nothing
+      hides it), and ``outside``: its bearing's distance beyond the image's edge [rad]
+      (positive: out of view). A triangle that shows two members and hides the third behind
+      one of them has a place with a small ``sep``; an L-shaped pair whose open side the
+      camera sees does not;
+    * the open side's width (fraction of the circle), the members' spread along and across the
+      line of sight to their centroid [m] and the ring's radius [m];
+    * the camera's bearing from ``c`` against the open side's middle (cosine, sine, and its
+      absolute value over pi: the fold the viewing-angle labels use) - the paper's viewing
+      angle read from positions, which a triangle's mean facing (three facings nearly
+      cancelling) gives poorly - and against the direction from the members' centroid to
+      ``c`` (cosine, sine, and that distance [m]).
+
+    Python floats throughout: a group has at most a few members, and numpy's cost per call
+    would outweigh the arithmetic.
+    """
+    points = np.asarray(ground, dtype=np.float64).reshape(-1, 2).tolist()
+    yaws = np.asarray(yaw, dtype=np.float64).reshape(-1).tolist()
+    n = len(points)
+    if n == 0:
+        return np.zeros(len(_RING_NAMES))
+    sum_x = sum_y = ahead_x = ahead_y = 0.0
+    for (x, y), a in zip(points, yaws, strict=True):
+        sum_x += x
+        sum_y += y
+        ahead_x += x + RING_REACH * math.cos(a)
+        ahead_y += y + RING_REACH * math.sin(a)
+    mx, my = sum_x / n, sum_y / n  # the members' centroid
+    cx, cy = ahead_x / n, ahead_y / n
+    if n == 3:
+        cx, cy = _circumcentre_near(points, cx, cy, 0.6)
+    angles = sorted([math.atan2(y - cy, x - cx) for x, y in points])
+    if n == 1:
+        radius, start, gap = RING_REACH, angles[0], _TWO_PI
+    else:
+        radius = 0.0
+        for x, y in points:
+            radius += math.hypot(x - cx, y - cy)
+        radius = min(max(radius / n, 0.4), 1.2)
+        # The widest of the gaps between neighbours and the one across +-pi, the first of
+        # equal ones in that order (as argmax).
+        start, gap = angles[0], angles[1] - angles[0]
+        for k in range(1, n - 1):
+            if angles[k + 1] - angles[k] > gap:
+                start, gap = angles[k], angles[k + 1] - angles[k]
+        if angles[0] + _TWO_PI - angles[-1] > gap:
+            start, gap = angles[-1], angles[0] + _TWO_PI - angles[-1]
+    seen = [(math.hypot(x, y), math.atan2(y, x)) for x, y in points]  # range, bearing
+    places = []  # (range, sep, outside) of each candidate place
+    for fraction in RING_CANDIDATES:
+        at = start + fraction * gap
+        qx, qy = cx + radius * math.cos(at), cy + radius * math.sin(at)
+        reach, bearing = math.hypot(qx, qy), math.atan2(qy, qx)
+        sep = 1.5
+        for r, b in seen:
+            if r < reach - 0.2:
+                sep = min(sep, r * abs(math.remainder(bearing - b, _TWO_PI)))
+        places.append((reach, sep, abs(bearing) - half_fov))
+    # The places a quarter and three quarters of the way trade places in a mirror image (the
+    # way round the ring reverses): the nearer of the two first keeps the cues mirror-free.
+    if places[0][0] > places[2][0]:
+        places[0], places[2] = places[2], places[0]
+    out = [value for _, sep, outside in places for value in (sep, outside)]
+    depth = lateral = 0.0
+    if n > 1:
+        norm = max(math.hypot(mx, my), 1e-6)
+        ux, uy = mx / norm, my / norm  # the line of sight to the centroid
+        along = [x * ux + y * uy for x, y in points]
+        across = [y * ux - x * uy for x, y in points]
+        depth, lateral = max(along) - min(along), max(across) - min(across)
+    to_camera = math.atan2(-cy, -cx)
+    open_rel = math.remainder(to_camera - (start + gap / 2.0), _TWO_PI)
+    vx, vy = cx - mx, cy - my
+    side = math.hypot(vx, vy)
+    side_rel = math.remainder(to_camera - math.atan2(vy, vx), _TWO_PI) if side > 1e-6 else 0.0
+    out += (gap / _TWO_PI, depth, lateral, radius,
+            math.cos(open_rel), math.sin(open_rel), abs(open_rel) / math.pi,
+            math.cos(side_rel), math.sin(side_rel), side)  # fmt: skip
+    return np.array(out)
+
+
+def _circumcentre_near(
+    points: list[list[float]], cx: float, cy: float, within: float
+) -> tuple[float, float]:
+    # The centre of the circle through three points when it lies within ``within`` [m] of
+    # (cx, cy); else (cx, cy) (nearly collinear points put it far away).
+    (ax, ay), (bx, by), (qx, qy) = points
+    d = 2.0 * (ax * (by - qy) + bx * (qy - ay) + qx * (ay - by))
+    if abs(d) <= 1e-3:
+        return cx, cy
+    a2, b2, q2 = ax * ax + ay * ay, bx * bx + by * by, qx * qx + qy * qy
+    ux = (a2 * (by - qy) + b2 * (qy - ay) + q2 * (ay - by)) / d
+    uy = (a2 * (qx - bx) + b2 * (ax - qx) + q2 * (bx - ax)) / d
+    return (ux, uy) if math.hypot(ux - cx, uy - cy) < within else (cx, cy)
 
 
 def mirror_keypoints(keypoints: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:

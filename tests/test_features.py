@@ -234,7 +234,7 @@ def test_batched_pose_functions_match_the_single_pose_ones() -> None:
         np.testing.assert_array_equal(pose_boxes(kp), np.stack([group_box(p) for p in kp]))
 
 
-@pytest.mark.parametrize("encoding", ["extended", "geometric", "geometric_view"])
+@pytest.mark.parametrize("encoding", ["extended", "geometric", "geometric_view", "geometric_ring"])
 def test_known_view_yaws_and_encodings_give_the_same_features(orientation, encoding) -> None:
     from perception.features import pose_boxes, single_pose_encoding, single_pose_encoding_and_boxes
 
@@ -293,6 +293,107 @@ def test_group_view_reads_the_viewing_angle() -> None:
     assert toward[7] == pytest.approx(3.0)
     # facing each other: the mean facing cancels
     assert group_view(ground, np.array([-np.pi / 2, np.pi / 2]))[3] == pytest.approx(0.0)
+
+
+def _old_group_view(ground: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    # group_view as numpy computed it before it moved to Python floats (the reference).
+    n = len(ground)
+    centre = ground.sum(axis=0) / n
+    to_camera = np.arctan2(-centre[1], -centre[0])
+    cos_sum, sin_sum = np.cos(yaw).sum(), np.sin(yaw).sum()
+    rel = np.angle(np.exp(1j * (to_camera - np.arctan2(sin_sum, cos_sum))))
+    line2, span = 0.0, 0.0
+    if n >= 2:
+        apart = ground[:, None, :] - ground[None, :, :]
+        i, j = divmod(int(np.argmax((apart * apart).sum(axis=2))), n)
+        v = apart[i, j]
+        line2 = 2.0 * (to_camera - np.arctan2(v[1], v[0]))
+        span = float(np.hypot(v[0], v[1]))
+    cos_sin = [np.cos(rel), np.sin(rel), abs(rel) / np.pi, np.hypot(cos_sum, sin_sum) / n]
+    return np.array([*cos_sin, np.cos(line2), np.sin(line2), span, np.hypot(*centre)])
+
+
+def test_group_view_in_python_floats_matches_numpy() -> None:
+    from perception.features import group_view
+
+    rng = np.random.default_rng(8)
+    for _ in range(300):
+        n = int(rng.integers(1, 4))
+        ground = rng.normal(size=(n, 2)) * 0.7 + [rng.uniform(1.0, 6.0), rng.uniform(-2.0, 2.0)]
+        yaw = rng.uniform(-np.pi, np.pi, n)
+        want = _old_group_view(ground, yaw)
+        np.testing.assert_allclose(group_view(ground, yaw), want, atol=1e-12)
+
+
+def _facing(points: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    return np.arctan2(centre[1] - points[:, 1], centre[0] - points[:, 0])
+
+
+def test_group_ring_finds_where_a_hidden_member_would_stand() -> None:
+    from perception.features import _RING_NAMES, RING_CANDIDATES, group_ring
+
+    half_fov = np.radians(34.5)
+    names = list(_RING_NAMES)
+    sep = [names.index(f"hidden{k}_sep") for k in range(len(RING_CANDIDATES))]
+    centre = np.array([4.0, 0.0])
+    # an L-shaped pair, 0.75 m from its centre, whose open side faces the camera: the places
+    # in it are in plain view (nothing nearer hides them)
+    at = np.radians([135.0, 225.0]) + np.pi
+    pair = centre + 0.75 * np.stack([np.cos(at), np.sin(at)], axis=1)
+    open_to_camera = group_ring(pair, _facing(pair, centre), half_fov)
+    assert open_to_camera.shape == (len(names),)
+    assert min(open_to_camera[sep]) > 0.5
+    # the open side's middle points at the camera: the bearing against it is 0
+    assert open_to_camera[names.index("open_cos")] == pytest.approx(1.0, abs=1e-6)
+    assert open_to_camera[names.index("open_fraction")] == pytest.approx(0.75, abs=1e-6)
+    # two of a triangle, the third straight behind the nearer one: the open side's middle
+    # lies behind it, within a few centimetres of its line of sight
+    at = np.radians([180.0, 70.0])
+    two = centre + 0.75 * np.stack([np.cos(at), np.sin(at)], axis=1)
+    hidden = group_ring(two, _facing(two, centre), half_fov)
+    assert min(hidden[sep]) < 0.3
+    # the ring's radius and the centre come out of the facings
+    assert hidden[names.index("ring_radius")] == pytest.approx(0.75, abs=1e-6)
+    # three members: the circle through them; a member far to the side is out of view
+    at = np.radians([70.0, 180.0, -70.0])
+    three = np.array([2.0, 3.0]) + 0.8 * np.stack([np.cos(at), np.sin(at)], axis=1)
+    out = group_ring(three, _facing(three, np.array([2.0, 3.0])) + 0.1, half_fov)
+    assert out[names.index("ring_radius")] == pytest.approx(0.8, abs=1e-6)
+    assert max(out[[names.index(f"hidden{k}_outside") for k in range(3)]]) > 0.0
+    # one member, and none
+    assert np.isfinite(group_ring(pair[:1], np.array([0.0]), half_fov)).all()
+    assert np.array_equal(group_ring(np.zeros((0, 2)), np.zeros(0), half_fov), np.zeros(len(names)))
+
+
+def test_group_ring_is_mirror_symmetric() -> None:
+    from perception.features import _RING_NAMES, group_ring
+
+    # mirrored left to right (y -> -y, yaw -> -yaw): every cue keeps its value but the sines
+    sines = [k for k, name in enumerate(_RING_NAMES) if name.endswith("_sin")]
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3):
+        ground = rng.normal(size=(n, 2)) * 0.6 + [3.0, 0.4]
+        yaw = rng.uniform(-np.pi, np.pi, n)
+        a = group_ring(ground, yaw, 0.6)
+        b = group_ring(ground * [1.0, -1.0], -yaw, 0.6)
+        flip = np.ones(len(a))
+        flip[sines] = -1.0
+        np.testing.assert_allclose(b, a * flip, atol=1e-9)
+
+
+def test_ring_encoding_extends_the_view_encoding(orientation) -> None:
+    kp = np.concatenate([formation_poses("L-shaped"), formation_poses("triangle")])
+    groups = [Group(kp[:2]), Group(kp[2:]), Group(kp[:1]), Group(kp[:0])]
+    view = PoseFeatures(encoding="geometric_view", orientation=orientation).fit(groups)
+    ring = PoseFeatures(encoding="geometric_ring", orientation=orientation).fit(groups)
+    a, b = view.transform(groups), ring.transform(groups)
+    assert b.shape == (4, a.shape[1] + 16) and len(ring.get_feature_names_out()) == b.shape[1]
+    np.testing.assert_array_equal(b[:, : a.shape[1]], a)
+    assert np.isfinite(b).all() and not b[3].any()  # an empty group: all zero
+    # the angle classifier's input: the formation one-hot last
+    angle = PoseFeatures(encoding="geometric_ring", orientation=orientation, formation_feature=True)
+    rows = angle.fit(groups[:1]).transform(with_formations(groups[:2], ["L-shaped", "triangle"]))
+    np.testing.assert_array_equal(rows[:, :-4], b[:2])
 
 
 def test_ground_regressor_learns_positions(orientation) -> None:
