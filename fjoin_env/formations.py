@@ -239,9 +239,11 @@ class _Ring:
             if width[k] < widest - tolerance:
                 break
             bisector = start[k] + width[k] / 2.0
-            u = np.array([math.cos(bisector), math.sin(bisector)])
-            radius = self.clear_radius(u, self.radius, robot_radius + intimate + SPOT_MARGIN)
-            spots.append([cx + radius * u[0], cy + radius * u[1], wrap_angle(bisector + math.pi)])
+            c, s = math.cos(bisector), math.sin(bisector)
+            radius = self.clear_radius(
+                np.array([c, s]), self.radius, robot_radius + intimate + SPOT_MARGIN
+            )
+            spots.append([cx + radius * c, cy + radius * s, wrap_angle(bisector + math.pi)])
         return np.array(spots)
 
     def clear_radius(self, u: np.ndarray, start: float, clearance: float) -> float:

@@ -211,10 +211,11 @@ class Perceiver:
         widest = math.atan2(spots[0, 1] - center[1], spots[0, 0] - center[0])
         check = formation if formation != "other" else "circle"
         angle = viewing_angle(check, center, widest, (0.0, 0.0))
-        view = viewing_bin(check, angle)
         if formation in PAPER_FORMATIONS and self._route is not None:
             formation, view = self._classify([people[m] for m in members])
             methods["formation"] = methods["view_angle"] = "svm"
+        else:  # the geometry's bin only where the SVMs do not give it
+            view = viewing_bin(check, angle)
         return GroupSeen(
             members,
             center,
