@@ -8,9 +8,10 @@ layers that give the action mean, and the log standard deviation) as a policy fi
   :mod:`fjoin_env.observation`), ``frame_stack`` (how many of the latest observations the
   network sees, oldest first), ``features`` (what the network makes of one observation, see
   :func:`frame_features`), ``net_arch`` (hidden layer widths), ``activation`` (``"tanh"`` or
-  ``"relu"``), ``action`` (``low``/``high`` the mean is clipped to; the env scales [-1, 1]
-  to speeds itself), ``weights_sha256`` (of the ``.npz``) and ``training`` (command, wall
-  time, measured figures, the configuration).
+  ``"relu"``), ``shield`` (optional, default false: trained and run behind the clearance
+  shield of :mod:`controllers.safety`), ``action`` (``low``/``high`` the mean is clipped
+  to; the env scales [-1, 1] to speeds itself), ``weights_sha256`` (of the ``.npz``) and
+  ``training`` (command, wall time, measured figures, the configuration).
 * ``NAME.npz``, the arrays, loaded with ``allow_pickle=False``: ``obs_scale`` (65 factors one
   raw observation is multiplied by, the same the training applied), ``w0, b0, w1, b1, ...``
   (``w`` of shape ``(out, in)`` as in ``torch.nn.Linear``; the last pair is the action
@@ -33,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from controllers.safety import shield_actions
 from fjoin_env import observation as O
 
 FORMAT = "fjoin-ppo-mlp"
@@ -156,7 +158,9 @@ class NumpyMlpPolicy:
     it samples the Gaussian with the trained ``log_std`` from ``rng``. With ``frame_stack``
     1 the policy keeps no memory and ``state`` is returned as it came; with more, ``state``
     is the ``(n, frame_stack, 65)`` history of :func:`stack_frames`: pass back what
-    ``predict`` returned, and ``episode_start`` (or ``state=None``) at a new episode.
+    ``predict`` returned, and ``episode_start`` (or ``state=None``) at a new episode. With
+    ``shield`` the action passes :func:`controllers.safety.shield_actions` last (a forward
+    command that would run into someone seen becomes zero), as it did in training.
     """
 
     def __init__(
@@ -171,6 +175,7 @@ class NumpyMlpPolicy:
         rng: np.random.Generator | None = None,
         frame_stack: int = 1,
         features: str = "raw",
+        shield: bool = False,
     ) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {activation!r}; choose one of {ACTIVATIONS}")
@@ -178,6 +183,7 @@ class NumpyMlpPolicy:
         _check_features(features)
         self.frame_stack = frame_stack
         self.features = features
+        self.shield = bool(shield)
         self.weights = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in weights]
         self.log_std = np.asarray(log_std, np.float64)
         self.obs_scale = np.asarray(obs_scale, np.float64)
@@ -232,6 +238,8 @@ class NumpyMlpPolicy:
         if not deterministic:
             action = action + np.exp(self.log_std) * self.rng.standard_normal(action.shape)
         action = np.clip(action, self.action_low, self.action_high).astype(np.float32)
+        if self.shield:
+            action = shield_actions(batch, action)
         return (action[0] if obs.ndim == 1 else action), state
 
 
@@ -282,11 +290,15 @@ def _pair(path: Path) -> tuple[Path, Path]:
 
 
 def load_policy(
-    path: str | Path | None = None, rng: np.random.Generator | None = None
+    path: str | Path | None = None,
+    rng: np.random.Generator | None = None,
+    shield: bool | None = None,
 ) -> NumpyMlpPolicy:
     """Load a policy pair (``NAME.json`` + ``NAME.npz``; either path will do).
 
-    ``None`` loads the shipped policy, :data:`DEFAULT_POLICY`. Raises
+    ``None`` loads the shipped policy, :data:`DEFAULT_POLICY`. ``shield`` overrides the
+    header's ``"shield"`` (whether the policy was trained behind the clearance shield of
+    :mod:`controllers.safety`; absent means no): ``False`` runs the bare network. Raises
     :class:`PolicyFileError` naming the problem for a missing or corrupt file, a checksum
     mismatch, an unknown format or version, or a network that does not take the env's
     65-float observation.
@@ -312,6 +324,11 @@ def load_policy(
             f"the env gives {O.SIZE}"
         )
     frame_stack, features = header.get("frame_stack", 1), header.get("features", "raw")
+    trained_shield = header.get("shield", False)
+    if not isinstance(trained_shield, bool):
+        raise PolicyFileError(
+            f"{header_path}: shield must be true or false, got {trained_shield!r}"
+        )
     try:
         _check_frame_stack(frame_stack)
         _check_features(features)
@@ -348,6 +365,7 @@ def load_policy(
         rng=rng,
         frame_stack=frame_stack,
         features=features,
+        shield=trained_shield if shield is None else bool(shield),
     )
 
 
@@ -360,8 +378,11 @@ def save_policy(
     training: dict[str, Any],
     frame_stack: int = 1,
     features: str = "raw",
+    shield: bool = False,
 ) -> tuple[Path, Path]:
-    """Write a policy pair; returns (header, arrays) paths. Float32 keeps it small."""
+    """Write a policy pair; returns (header, arrays) paths. Float32 keeps it small.
+    ``shield``: the policy was trained behind :mod:`controllers.safety`'s shield and is run
+    behind it by default."""
     header_path, arrays_path = _pair(Path(path))
     _check_frame_stack(frame_stack)
     _check_features(features)
@@ -387,6 +408,7 @@ def save_policy(
         "features": features,
         "net_arch": [int(w.shape[0]) for w, _ in weights[:-1]],
         "activation": activation,
+        "shield": bool(shield),
         "action": {
             "size": ACTION_SIZE,
             "low": -1.0,

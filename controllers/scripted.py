@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controllers.safety import clear_ahead
 from fjoin_env import observation as O
 
 SAFE_MARGIN = 1.0  # [m] beyond the spot's radius while going round
@@ -38,9 +39,6 @@ AVOID_RANGE = 1.1  # [m] outliers and obstacles closer than this push the headin
 MEMBER_RANGE = 0.75  # [m] members of the target group closer than this push too
 AVOID_GAIN = 1.4  # strength of the push
 INBOUND_RANGE = 0.85  # [m] outliers' reach on the radial run-in
-LOOKAHEAD_TIME = 0.4  # [s] of driving checked for clearance before moving forward
-PERSON_CLEARANCE = 0.52  # [m] robot centre to a person's centre (0.25 + 0.22 + margin)
-OBSTACLE_CLEARANCE = 0.3  # [m] robot centre to the nearest point of an obstacle
 PASS_CLEARANCE = 0.8  # [m] from a person beside the group to the way round outside them
 SQUEEZE_GAP = 1.4  # [m] a person this close to a member leaves no way between them
 MAX_WIDENING = 1.5  # [m] the way round grows at most this much to pass outside people
@@ -282,21 +280,9 @@ class ScriptedJoinController:
         if near and min(near) < 1.2:
             speed = min(speed, 0.25 + 0.35 * max(0.0, min(near) - 0.5) / 0.7)
         forward = speed / self.max_speed if abs(bearing) < math.radians(75) else 0.0
-        if forward > 0.0 and not self._clear_ahead(obs, speed, final):
+        if forward > 0.0 and not clear_ahead(obs, speed):
             forward = 0.0
         return np.array([forward, self._turn(bearing)], dtype=np.float32)
-
-    def _clear_ahead(self, obs: np.ndarray, speed: float, final: bool) -> bool:
-        """Whether driving on for ``LOOKAHEAD_TIME`` keeps clear of everyone and everything."""
-        ahead = max(speed, float(obs[O.VELOCITY.start])) * LOOKAHEAD_TIME
-        people = obs[O.PEOPLE].reshape(O.N_PEOPLE, O.PERSON_FIELDS)
-        obstacles = obs[O.OBSTACLES].reshape(O.N_OBSTACLES, O.OBSTACLE_FIELDS)
-        points = [(p[0], p[1], PERSON_CLEARANCE) for p in people if p[5] > 0.5]
-        points += [(p[0], p[1], OBSTACLE_CLEARANCE) for p in obstacles if p[2] > 0.5]
-        for px, py, clearance in points:
-            if math.hypot(px - ahead, py) < clearance and px > 0.0:
-                return False
-        return True
 
     def _turn(self, angle: float) -> float:
         return max(-1.0, min(1.0, self.turn_gain * angle / self.max_turn_rate))

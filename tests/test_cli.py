@@ -91,3 +91,20 @@ def test_unknown_subcommands_and_options_are_rejected():
         build_parser().parse_args(["fly"])
     with pytest.raises(SystemExit):
         build_parser().parse_args(["evaluate", "--controller", "telepathy"])
+
+
+def test_the_shield_is_a_ppo_option_only():
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["evaluate", "--controller", "ppo", "--shield", "maybe"])
+    with pytest.raises(SystemExit, match="ppo only"):
+        main(["evaluate", "--controller", "oracle", "--shield", "on", "--episodes", "1"])
+
+
+def test_ppo_controller_runs_shielded_as_its_file_says_unless_told():
+    from controllers.ppo import load_policy
+    from train.evaluate import make_controller
+
+    shipped = load_policy()
+    assert make_controller("ppo").shield is shipped.header.get("shield", False)
+    assert make_controller("ppo", shield=False).shield is False
+    assert make_controller("ppo", shield=True).shield is True

@@ -35,6 +35,7 @@ MEDIAN_KEYS = {
     "time_s_median": "time_s",
 }
 MEAN_KEYS = {"personal_space_violations_mean": "personal_space_violations"}
+SHIELD_CHOICES = ("policy", "on", "off")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,6 +43,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--policy", type=Path, default=None, help="PPO policy file (ppo only)")
+    parser.add_argument(
+        "--shield",
+        choices=SHIELD_CHOICES,
+        default="policy",
+        help="ppo only: run the network behind the clearance shield (controllers.safety) as "
+        "its file says it was trained (policy, the default), always (on), or bare (off)",
+    )
     parser.add_argument(
         "--out",
         type=Path,
@@ -75,7 +83,9 @@ def make_env(controller: str, formation: str, render: bool = False) -> Any:
     return TimeLimit(JoinEnv(mode, "oracle", config), 600)
 
 
-def make_controller(name: str, policy: Path | None = None) -> Any:
+def make_controller(name: str, policy: Path | None = None, shield: bool | None = None) -> Any:
+    """The controller ``name``; for ``ppo`` the policy file (the shipped one by default),
+    behind the clearance shield as its file says, or as ``shield`` overrides."""
     if name in ("scripted", "oracle"):
         from controllers.scripted import ScriptedJoinController
 
@@ -86,7 +96,7 @@ def make_controller(name: str, policy: Path | None = None) -> Any:
         return GoToSpotController()
     from controllers.ppo import load_policy
 
-    return load_policy(policy)
+    return load_policy(policy, shield=shield)
 
 
 def run_episode(env: Any, controller: Any, seed: int, record: bool = False) -> dict[str, Any]:
@@ -156,11 +166,13 @@ def evaluate(
     record: int = 0,
     show_progress: bool = True,
     workers: int = 1,
+    shield: bool | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]], list[dict[str, Any]]]:
     """Run the episodes; return the report, every episode, and the recorded ones.
 
     Episode ``k`` is formation ``k mod 6`` with seed ``seed + k``, whatever ``workers`` is;
     the first ``record`` episodes are also rendered (in this process) for the GIF.
+    ``shield`` (ppo only) overrides the policy file's clearance shield setting.
     """
     from tqdm import tqdm
 
@@ -174,7 +186,7 @@ def evaluate(
         total=episodes, desc=f"evaluate {controller}", file=sys.stderr, disable=not show_progress
     )
     recorded_jobs, other_jobs = jobs[:record], jobs[record:]
-    runner = _EpisodeRunner(controller, policy)
+    runner = _EpisodeRunner(controller, policy, shield)
     for k, formation, episode_seed in recorded_jobs:
         done[k] = runner.run(formation, episode_seed, record=True)
         progress.update()
@@ -186,7 +198,7 @@ def evaluate(
         import multiprocessing
 
         with multiprocessing.get_context("spawn").Pool(
-            workers, initializer=_init_worker, initargs=(controller, policy)
+            workers, initializer=_init_worker, initargs=(controller, policy, shield)
         ) as pool:
             for k, episode in pool.imap_unordered(_run_in_worker, other_jobs):
                 done[k] = episode
@@ -198,6 +210,7 @@ def evaluate(
     everything = [done[k] for k, _, _ in jobs]
     report = {
         "controller": controller,
+        **({"shield": bool(runner.agent.shield)} if controller == "ppo" else {}),
         "episodes": episodes,
         "seed": seed,
         "overall": summarise(everything),
@@ -214,9 +227,9 @@ def evaluate(
 class _EpisodeRunner:
     """One controller and an env per formation (and per rendering), built when first needed."""
 
-    def __init__(self, controller: str, policy: Path | None) -> None:
+    def __init__(self, controller: str, policy: Path | None, shield: bool | None) -> None:
         self.controller = controller
-        self.agent = make_controller(controller, policy)
+        self.agent = make_controller(controller, policy, shield)
         self.envs: dict[tuple[str, bool], Any] = {}
 
     def run(self, formation: str, seed: int, record: bool = False) -> dict[str, Any]:
@@ -229,10 +242,10 @@ class _EpisodeRunner:
 _WORKER: _EpisodeRunner | None = None
 
 
-def _init_worker(controller: str, policy: Path | None) -> None:
+def _init_worker(controller: str, policy: Path | None, shield: bool | None) -> None:
     global _WORKER
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    _WORKER = _EpisodeRunner(controller, policy)
+    _WORKER = _EpisodeRunner(controller, policy, shield)
 
 
 def _run_in_worker(job: tuple[int, str, int]) -> tuple[int, dict[str, Any]]:
@@ -308,8 +321,17 @@ def run(args: argparse.Namespace) -> int:
     record = max(0, args.gif_episodes)
     if args.workers < 1:
         raise SystemExit("--workers must be at least 1")
+    if args.shield != "policy" and args.controller != "ppo":
+        raise SystemExit("--shield applies to --controller ppo only")
+    shield = None if args.shield == "policy" else args.shield == "on"
     report, episodes, recorded = evaluate(
-        args.controller, args.episodes, args.seed, args.policy, record, workers=args.workers
+        args.controller,
+        args.episodes,
+        args.seed,
+        args.policy,
+        record,
+        workers=args.workers,
+        shield=shield,
     )
     files = {"trajectories": str(plot_trajectories(episodes, args.out / "trajectories.png"))}
     if recorded:

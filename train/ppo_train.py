@@ -113,6 +113,8 @@ def check_config(config: dict[str, Any]) -> None:
         raise ValueError(
             f"config activation must be one of {ACTIVATIONS}, got {config['activation']!r}"
         )
+    if not isinstance(config["shield"], bool):
+        raise ValueError(f"config shield must be true or false, got {config['shield']!r}")
     if config["vec_env"] not in ("dummy", "subproc"):
         raise ValueError(f"config vec_env must be 'dummy' or 'subproc', got {config['vec_env']!r}")
     for key in ("n_envs", "frame_stack"):
@@ -186,13 +188,38 @@ def make_base_env(config: dict[str, Any]) -> gym.Env:
     return TimeLimit(SuccessFlag(env), EPISODE_STEPS)
 
 
+class ShieldedActions(gym.Wrapper):
+    """Every action through :func:`controllers.safety.shield_action`, against the raw
+    observation it answers: PPO learns behind the shield the exported policy runs behind
+    (for PPO the shield is part of the environment; its rollouts keep the network's own
+    actions)."""
+
+    def reset(self, **kwargs: Any):
+        obs, info = self.env.reset(**kwargs)
+        self.last_observation = obs
+        return obs, info
+
+    def step(self, action: Any):
+        from controllers.safety import shield_action
+
+        obs, reward, terminated, truncated, info = self.env.step(
+            shield_action(self.last_observation, np.asarray(action))
+        )
+        self.last_observation = obs
+        return obs, reward, terminated, truncated, info
+
+
 def make_training_env(config: dict[str, Any]) -> gym.Env:
     """What PPO learns on: the base env's observations as network features, the last
     ``frame_stack`` of them stacked oldest first and flattened (what
-    :class:`controllers.ppo.NumpyMlpPolicy` does by itself)."""
+    :class:`controllers.ppo.NumpyMlpPolicy` does by itself), behind the shield if the config
+    has one."""
     from gymnasium.wrappers import FlattenObservation, FrameStackObservation
 
-    env: gym.Env = PolicyFeatures(make_base_env(config), config["features"])
+    env: gym.Env = make_base_env(config)
+    if config["shield"]:
+        env = ShieldedActions(env)
+    env = PolicyFeatures(env, config["features"])
     if int(config["frame_stack"]) > 1:
         env = FlattenObservation(FrameStackObservation(env, int(config["frame_stack"])))
     return env
@@ -624,6 +651,7 @@ def numpy_policy(policy: Any, config: dict[str, Any]) -> Any:
         activation=config["activation"],
         frame_stack=int(config["frame_stack"]),
         features=config["features"],
+        shield=bool(config["shield"]),
     )
 
 
@@ -841,6 +869,7 @@ def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict
         "observation": config["observation"],
         "frame_stack": int(config["frame_stack"]),
         "features": config["features"],
+        "shield": bool(config["shield"]),
         "net_arch": architecture(config),
     }
     try:
@@ -875,6 +904,7 @@ def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict
         training,
         frame_stack=int(config["frame_stack"]),
         features=config["features"],
+        shield=bool(config["shield"]),
     )
     report["policy"] = {
         "header": str(header),
