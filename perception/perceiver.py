@@ -199,11 +199,17 @@ class Perceiver:
         self, people: list[PersonEstimate], members: list[int], center: np.ndarray, grouping: str
     ) -> GroupSeen:
         center = np.asarray(center, dtype=float)
-        xy = np.array([people[m].position for m in members])
-        yaw = np.array([people[m].yaw for m in members])
+        # The members' values in one pass (a comprehension each would cost a call each).
+        chosen, positions, yaws, confidences = [], [], [], []
+        for m in members:
+            person = people[m]
+            chosen.append(person)
+            positions.append(person.position)
+            yaws.append(person.yaw)
+            confidences.append(person.confidence)
+        xy, yaw = np.array(positions), np.array(yaws)
         # np.mean's own sum and division, without its Python wrapper (the same number).
-        confidence = float(np.add.reduce(np.array([people[m].confidence for m in members])))
-        confidence /= len(members)
+        confidence = float(np.add.reduce(np.array(confidences))) / len(members)
         # joining_spots, recognise and ring_radius, sharing their work on the members' ring.
         spots, formation, radius = describe_group(xy, yaw, center, self.robot_radius)
         methods = {"grouping": grouping, "formation": "geometry", "view_angle": "geometry"}
@@ -212,7 +218,7 @@ class Perceiver:
         check = formation if formation != "other" else "circle"
         angle = viewing_angle(check, center, widest, (0.0, 0.0))
         if formation in PAPER_FORMATIONS and self._route is not None:
-            formation, view = self._classify([people[m] for m in members])
+            formation, view = self._classify(chosen)
             methods["formation"] = methods["view_angle"] = "svm"
         else:  # the geometry's bin only where the SVMs do not give it
             view = viewing_bin(check, angle)
@@ -243,16 +249,21 @@ class Perceiver:
         would cost milliseconds a frame, so the formation's confidence stays the members'
         mean pose confidence.
         """
-        keypoints = np.array([p.pose.keypoints for p in members])  # np.stack, cheaper
-        view_yaw = [p.view_yaw for p in members]
-        known = self._shared_view_yaw and all(v is not None for v in view_yaw)
-        encoding = [p.pose_encoding for p in members]
-        boxes = [p.pose_box for p in members]
+        keypoints, view_yaw, encoding, boxes = [], [], [], []
+        all_encoded = all_boxed = True
+        for p in members:  # one pass (a comprehension and an any() each cost calls)
+            keypoints.append(p.pose.keypoints)
+            view_yaw.append(p.view_yaw)
+            encoding.append(p.pose_encoding)
+            boxes.append(p.pose_box)
+            all_encoded = all_encoded and p.pose_encoding is not None
+            all_boxed = all_boxed and p.pose_box is not None
+        known = self._shared_view_yaw and None not in view_yaw  # floats or None: `in` is safe
         group = Group(
-            keypoints,
+            np.array(keypoints),  # np.stack, cheaper
             view_yaw=np.array(view_yaw, dtype=float) if known else None,
-            pose_encoding=None if any(e is None for e in encoding) else np.array(encoding),
-            pose_boxes=None if any(b is None for b in boxes) else np.array(boxes),
+            pose_encoding=np.array(encoding) if all_encoded else None,
+            pose_boxes=np.array(boxes) if all_boxed else None,
         )
         if self._route == "joint":
             return split_joint_label(self.models["joint"].predict([group])[0])
