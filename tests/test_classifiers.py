@@ -254,3 +254,29 @@ def test_float64_support_vectors_skip_the_float32_pass(views) -> None:
     Z = clf.features_.transform(groups)
     one_by_one = [compiled.predict_index(z[None])[0] for z in Z]
     np.testing.assert_array_equal(one_by_one, compiled.predict_index(Z))
+
+
+def test_ring_encoding_trains_mirrored_and_routes_the_cascade(views) -> None:
+    # The encoding fjoin train perception may choose: trained on mirror images too, predicted
+    # through CompiledRBF (the SVC's classes), and formation + angle share it as the
+    # Perceiver's cascade needs (the angle's formation one-hot last).
+    from perception.model_io import load_default
+    from perception.perceiver import svm_route
+
+    shipped = load_default("formation").features_
+    features = PoseFeatures(
+        encoding="geometric_ring", orientation=shipped.orientation, ground=shipped.ground
+    )
+    groups, kinds, bins = (list(v)[::2] for v in views)  # every cell, half the groups
+    options = {**SMALL, "calibrate": False}
+    form = formation_classifier(features=features, mirror="formation", **options)
+    form.fit(groups, kinds)
+    angle = angle_classifier(features=features, mirror="angle", **options)
+    angle.fit(with_formations(groups, kinds), bins)
+    pred = form.predict(groups)
+    np.testing.assert_array_equal(
+        pred, form.pipeline_[1:].predict(form.features_.transform(groups))
+    )
+    assert np.mean(pred == np.array(kinds)) > 0.8  # chance: 0.25
+    assert angle.features_.get_feature_names_out()[-5] == "facing_side"
+    assert svm_route({"formation": form, "angle": angle}) == "cascade"
