@@ -810,23 +810,25 @@ def group_ring(ground: np.ndarray, yaw: np.ndarray, half_fov: float) -> np.ndarr
     n = len(points)
     if n == 0:
         return np.zeros(len(_RING_NAMES))
+    # The math functions as locals: a per-frame call, where each module lookup counts.
+    cos, sin, atan2, hypot, remainder = math.cos, math.sin, math.atan2, math.hypot, math.remainder
     sum_x = sum_y = ahead_x = ahead_y = 0.0
     for (x, y), a in zip(points, yaws, strict=True):
         sum_x += x
         sum_y += y
-        ahead_x += x + RING_REACH * math.cos(a)
-        ahead_y += y + RING_REACH * math.sin(a)
+        ahead_x += x + RING_REACH * cos(a)
+        ahead_y += y + RING_REACH * sin(a)
     mx, my = sum_x / n, sum_y / n  # the members' centroid
     cx, cy = ahead_x / n, ahead_y / n
     if n == 3:
         cx, cy = _circumcentre_near(points, cx, cy, 0.6)
-    angles = sorted([math.atan2(y - cy, x - cx) for x, y in points])
+    angles = sorted([atan2(y - cy, x - cx) for x, y in points])
     if n == 1:
         radius, start, gap = RING_REACH, angles[0], _TWO_PI
     else:
         radius = 0.0
         for x, y in points:
-            radius += math.hypot(x - cx, y - cy)
+            radius += hypot(x - cx, y - cy)
         radius = min(max(radius / n, 0.4), 1.2)
         # The widest of the gaps between neighbours and the one across +-pi, the first of
         # equal ones in that order (as argmax).
@@ -836,38 +838,40 @@ def group_ring(ground: np.ndarray, yaw: np.ndarray, half_fov: float) -> np.ndarr
                 start, gap = angles[k], angles[k + 1] - angles[k]
         if angles[0] + _TWO_PI - angles[-1] > gap:
             start, gap = angles[-1], angles[0] + _TWO_PI - angles[-1]
-    seen = [(math.hypot(x, y), math.atan2(y, x)) for x, y in points]  # range, bearing
+    seen = [(hypot(x, y), atan2(y, x)) for x, y in points]  # range, bearing
     places = []  # (range, sep, outside) of each candidate place
     for fraction in RING_CANDIDATES:
         at = start + fraction * gap
-        qx, qy = cx + radius * math.cos(at), cy + radius * math.sin(at)
-        reach, bearing = math.hypot(qx, qy), math.atan2(qy, qx)
+        qx, qy = cx + radius * cos(at), cy + radius * sin(at)
+        reach, bearing = hypot(qx, qy), atan2(qy, qx)
         sep = 1.5
         for r, b in seen:
             if r < reach - 0.2:
-                sep = min(sep, r * abs(math.remainder(bearing - b, _TWO_PI)))
+                sideways = r * abs(remainder(bearing - b, _TWO_PI))
+                if sideways < sep:
+                    sep = sideways
         places.append((reach, sep, abs(bearing) - half_fov))
     # The places a quarter and three quarters of the way trade places in a mirror image (the
     # way round the ring reverses): the nearer of the two first keeps the cues mirror-free.
-    if places[0][0] > places[2][0]:
-        places[0], places[2] = places[2], places[0]
-    out = [value for _, sep, outside in places for value in (sep, outside)]
+    near, middle, far = places if places[0][0] <= places[2][0] else places[::-1]
     depth = lateral = 0.0
     if n > 1:
-        norm = max(math.hypot(mx, my), 1e-6)
+        norm = max(hypot(mx, my), 1e-6)
         ux, uy = mx / norm, my / norm  # the line of sight to the centroid
         along = [x * ux + y * uy for x, y in points]
         across = [y * ux - x * uy for x, y in points]
         depth, lateral = max(along) - min(along), max(across) - min(across)
-    to_camera = math.atan2(-cy, -cx)
-    open_rel = math.remainder(to_camera - (start + gap / 2.0), _TWO_PI)
+    to_camera = atan2(-cy, -cx)
+    open_rel = remainder(to_camera - (start + gap / 2.0), _TWO_PI)
     vx, vy = cx - mx, cy - my
-    side = math.hypot(vx, vy)
-    side_rel = math.remainder(to_camera - math.atan2(vy, vx), _TWO_PI) if side > 1e-6 else 0.0
-    out += (gap / _TWO_PI, depth, lateral, radius,
-            math.cos(open_rel), math.sin(open_rel), abs(open_rel) / math.pi,
-            math.cos(side_rel), math.sin(side_rel), side)  # fmt: skip
-    return np.array(out)
+    side = hypot(vx, vy)
+    side_rel = remainder(to_camera - atan2(vy, vx), _TWO_PI) if side > 1e-6 else 0.0
+    return np.array(
+        [near[1], near[2], middle[1], middle[2], far[1], far[2],
+         gap / _TWO_PI, depth, lateral, radius,
+         cos(open_rel), sin(open_rel), abs(open_rel) / math.pi,
+         cos(side_rel), sin(side_rel), side]
+    )  # fmt: skip
 
 
 def _circumcentre_near(
