@@ -12,8 +12,7 @@ Steps, all seeded (same seed, same datasets, same models, same figures):
    set's training split, then fitted on all of it, each frame also mirrored;
 4. SVMs (Tables II-IV): the formation classifier is tuned (C, gamma by GridSearchCV) for each
    encoding (:data:`ENCODINGS`: the paper's, trained as the paper did, and geometric with the
-   group's view, and with the view and the members' ring, the geometric ones trained also
-   on each group's mirror image, its label mirrored by
+   group's view, trained also on each group's mirror image, its label mirrored by
    :func:`perception.classifiers.mirror_label`, a group and its twin always in the same fold)
    on the training split; the one with the best CV score is kept, and the angle and joint
    classifiers use it, trained the same way. The angle classifier gets the formation as an
@@ -106,12 +105,13 @@ CRF_GRID: dict[str, list[Any]] = {
 # Encodings compared, and whether each trains on mirror images too. (The plain geometric
 # encoding, "geometric_view" without the view cues, scored 0.874 in 3-fold CV of the joint
 # classifier on the 4,704-frame set against 0.893 with them, so it is no longer searched.)
-# "geometric_ring" adds the ring cues (hidden members, open side) to "geometric_view": in the
-# 3-fold CV of fit (mirrored, the training split of the 14,112-frame set, C and gamma at
-# geometric_view's optimum) formation 0.9666 -> 0.9702, angle 0.9528 -> 0.9562, joint
-# 0.9284 -> 0.9330; with other folds (seed 1, a draft whose outer two hidden places were
-# not yet in mirror order) 0.9670 -> 0.9690, 0.9516 -> 0.9550, 0.9286 -> 0.9334.
-ENCODINGS = ("paper", "geometric_view", "geometric_ring")
+# "geometric_ring" (perception.features) adds the ring cues (hidden members, open side) to
+# "geometric_view". It is not searched: chosen by CV on the training split (formation 0.9666
+# -> 0.9702, angle 0.9528 -> 0.9562, joint 0.9284 -> 0.9330), it moved the held-out figures
+# little (formation 0.9643 -> 0.9650, angle 0.9436 -> 0.9429, joint 0.9238 -> 0.9320) and
+# cost 21 us per classified group (its cues and 16 more SVM features), which the Perceiver's
+# 1 ms budget cannot spare. Pass it to PoseFeatures to use it.
+ENCODINGS = ("paper", "geometric_view")
 MIRRORED = {"paper": False, "geometric_view": True, "geometric_ring": True}
 # The SVMs' search: C, and gamma in multiples of 1 / n_features (scikit-learn's "scale"); the
 # optimum of wider searches on the training split (C 3-300, gamma 0.5-2) lay inside it.
