@@ -476,6 +476,7 @@ def test_shipped_policy_is_small_and_stacks_frames():
     assert DEFAULT_POLICY.stat().st_size + DEFAULT_POLICY.with_suffix(".npz").stat().st_size < 1e6
     assert policy.header["training"]["observation"] == "perception"
     assert policy.frame_stack == policy.header["frame_stack"] >= 1
+    assert policy.shield is True  # it runs behind controllers.safety's clearance shield
 
 
 @pytest.mark.slow
@@ -501,6 +502,7 @@ def test_training_smoke_run(tmp_path):
     assert policy.header["net_arch"] == [16]
     assert policy.frame_stack == ppo_train.load_config()["frame_stack"]
     assert policy.features == "polar"
+    assert policy.shield is True  # the default config's shield "run": trained bare, run behind
     assert policy.header["training"]["ppo"]["timesteps"] == report["ppo"]["timesteps"]
     action, _ = policy.predict(np.zeros(O.SIZE, dtype=np.float32), deterministic=True)
     assert action.shape == (2,)

@@ -111,7 +111,7 @@ def test_policy_files_say_whether_they_run_behind_the_shield(tmp_path):
 
 def test_training_env_runs_actions_behind_the_shield():
     config = ppo_train.load_config()
-    config.update(observation="oracle", frame_stack=1, shield=True)
+    config.update(observation="oracle", frame_stack=1, shield="train")
     env = ppo_train.make_training_env(config)
     shielded = env.env
     assert isinstance(shielded, ppo_train.ShieldedActions)
@@ -123,4 +123,7 @@ def test_training_env_runs_actions_behind_the_shield():
     env.step(np.array([1.0, 0.5], np.float32))
     np.testing.assert_array_equal(sent[-1], [0.0, 0.5])
     with pytest.raises(ValueError, match="shield"):
-        ppo_train.check_config(dict(config, shield="on"))
+        ppo_train.check_config(dict(config, shield=True))
+    assert not isinstance(
+        ppo_train.make_training_env(dict(config, shield="run")).env, ppo_train.ShieldedActions
+    )

@@ -64,6 +64,9 @@ DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "ppo.json"
 EPISODE_STEPS = 600  # the registration's time limit
 PERTURB_STEPS = (3, 10)  # length of a burst of action noise in the demonstrations, steps
 OBSERVATIONS = ("perception", "oracle")
+# Where the clearance shield (controllers.safety) sits: nowhere; only in front of the exported
+# policy (trained bare, run behind it); or in training too (DAgger, validation, PPO).
+SHIELD_MODES = ("off", "run", "train")
 
 
 # -- configuration ---------------------------------------------------------------------------
@@ -113,8 +116,8 @@ def check_config(config: dict[str, Any]) -> None:
         raise ValueError(
             f"config activation must be one of {ACTIVATIONS}, got {config['activation']!r}"
         )
-    if not isinstance(config["shield"], bool):
-        raise ValueError(f"config shield must be true or false, got {config['shield']!r}")
+    if config["shield"] not in SHIELD_MODES:
+        raise ValueError(f"config shield must be one of {SHIELD_MODES}, got {config['shield']!r}")
     if config["vec_env"] not in ("dummy", "subproc"):
         raise ValueError(f"config vec_env must be 'dummy' or 'subproc', got {config['vec_env']!r}")
     for key in ("n_envs", "frame_stack"):
@@ -192,7 +195,7 @@ class ShieldedActions(gym.Wrapper):
     """Every action through :func:`controllers.safety.shield_action`, against the raw
     observation it answers: PPO learns behind the shield the exported policy runs behind
     (for PPO the shield is part of the environment; its rollouts keep the network's own
-    actions)."""
+    actions). Used with config ``shield: "train"``."""
 
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
@@ -212,12 +215,12 @@ class ShieldedActions(gym.Wrapper):
 def make_training_env(config: dict[str, Any]) -> gym.Env:
     """What PPO learns on: the base env's observations as network features, the last
     ``frame_stack`` of them stacked oldest first and flattened (what
-    :class:`controllers.ppo.NumpyMlpPolicy` does by itself), behind the shield if the config
-    has one."""
+    :class:`controllers.ppo.NumpyMlpPolicy` does by itself), behind the shield with config
+    ``shield: "train"``."""
     from gymnasium.wrappers import FlattenObservation, FrameStackObservation
 
     env: gym.Env = make_base_env(config)
-    if config["shield"]:
+    if config["shield"] == "train":
         env = ShieldedActions(env)
     env = PolicyFeatures(env, config["features"])
     if int(config["frame_stack"]) > 1:
@@ -641,7 +644,8 @@ def actor_weights(policy: Any) -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 def numpy_policy(policy: Any, config: dict[str, Any]) -> Any:
-    """The torch actor as the shipped numpy policy (same weights, same stacking)."""
+    """The torch actor as the shipped numpy policy (same weights, same stacking), as training
+    drives it: behind the shield only with config ``shield: "train"``."""
     from controllers.ppo import NumpyMlpPolicy, observation_scale
 
     return NumpyMlpPolicy(
@@ -651,7 +655,7 @@ def numpy_policy(policy: Any, config: dict[str, Any]) -> Any:
         activation=config["activation"],
         frame_stack=int(config["frame_stack"]),
         features=config["features"],
-        shield=bool(config["shield"]),
+        shield=config["shield"] == "train",
     )
 
 
@@ -869,7 +873,7 @@ def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict
         "observation": config["observation"],
         "frame_stack": int(config["frame_stack"]),
         "features": config["features"],
-        "shield": bool(config["shield"]),
+        "shield": config["shield"],
         "net_arch": architecture(config),
     }
     try:
@@ -904,7 +908,7 @@ def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict
         training,
         frame_stack=int(config["frame_stack"]),
         features=config["features"],
-        shield=bool(config["shield"]),
+        shield=config["shield"] != "off",
     )
     report["policy"] = {
         "header": str(header),
