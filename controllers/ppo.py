@@ -8,7 +8,7 @@ layers that give the action mean, and the log standard deviation) as a policy fi
   :mod:`fjoin_env.observation`), ``frame_stack`` (how many of the latest observations the
   network sees, oldest first), ``features`` (what the network makes of one observation, see
   :func:`frame_features`), ``net_arch`` (hidden layer widths), ``activation`` (``"tanh"`` or
-  ``"relu"``), ``shield`` (optional, default false: trained and run behind the clearance
+  ``"relu"``), ``shield`` (optional, default false: the network runs behind the clearance
   shield of :mod:`controllers.safety`), ``action`` (``low``/``high`` the mean is clipped
   to; the env scales [-1, 1] to speeds itself), ``weights_sha256`` (of the ``.npz``) and
   ``training`` (command, wall time, measured figures, the configuration).
@@ -160,7 +160,7 @@ class NumpyMlpPolicy:
     is the ``(n, frame_stack, 65)`` history of :func:`stack_frames`: pass back what
     ``predict`` returned, and ``episode_start`` (or ``state=None``) at a new episode. With
     ``shield`` the action passes :func:`controllers.safety.shield_actions` last (a forward
-    command that would run into someone seen becomes zero), as it did in training.
+    command that would run into someone seen becomes zero).
     """
 
     def __init__(
@@ -297,7 +297,7 @@ def load_policy(
     """Load a policy pair (``NAME.json`` + ``NAME.npz``; either path will do).
 
     ``None`` loads the shipped policy, :data:`DEFAULT_POLICY`. ``shield`` overrides the
-    header's ``"shield"`` (whether the policy was trained behind the clearance shield of
+    header's ``"shield"`` (whether the policy runs behind the clearance shield of
     :mod:`controllers.safety`; absent means no): ``False`` runs the bare network. Raises
     :class:`PolicyFileError` naming the problem for a missing or corrupt file, a checksum
     mismatch, an unknown format or version, or a network that does not take the env's
@@ -381,8 +381,7 @@ def save_policy(
     shield: bool = False,
 ) -> tuple[Path, Path]:
     """Write a policy pair; returns (header, arrays) paths. Float32 keeps it small.
-    ``shield``: the policy was trained behind :mod:`controllers.safety`'s shield and is run
-    behind it by default."""
+    ``shield``: the policy runs behind :mod:`controllers.safety`'s shield by default."""
     header_path, arrays_path = _pair(Path(path))
     _check_frame_stack(frame_stack)
     _check_features(features)

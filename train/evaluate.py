@@ -48,7 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=SHIELD_CHOICES,
         default="policy",
         help="ppo only: run the network behind the clearance shield (controllers.safety) as "
-        "its file says it was trained (policy, the default), always (on), or bare (off)",
+        "its policy file says (policy, the default), always (on), or bare (off)",
     )
     parser.add_argument(
         "--out",
