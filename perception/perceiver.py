@@ -18,9 +18,11 @@ Pipeline, every step in the robot frame (x forward, y left, metres):
    given that formation (the paper's cascade; ``fjoin train perception`` measured it as
    accurate as the joint SVM, 0.926 against 0.924 joint accuracy on the held-out split, at
    half the support vectors a frame), or the joint SVM (formation and angle bin in one class)
-   when only it is loaded; otherwise the shape recognised from the estimated positions and
-   orientations (:func:`fjoin_env.formations.recognise`, confidence: the members' mean
-   confidence) and the viewing angle of the robot against the widest gap's direction.
+   when only it is loaded; otherwise (other shapes, no SVMs, or frames of another size than
+   the camera the SVMs' encoding was trained on, :func:`svm_image_size`) the shape recognised
+   from the estimated positions and orientations (:func:`fjoin_env.formations.recognise`,
+   confidence: the members' mean confidence) and the viewing angle of the robot against the
+   widest gap's direction. ``GroupSeen.methods`` says which decided.
 6. **Joining spots**: :func:`fjoin_env.formations.joining_spots` on the members' estimated
    positions round the estimated o-space centre.
 
@@ -134,6 +136,7 @@ class Perceiver:
         self.target = _check_target(target)
         self.robot_radius = robot_radius
         self._route = svm_route(self.models)
+        self._svm_size = svm_image_size(self.models, self._route)
         self._formation_onehots: dict[str, np.ndarray] = {}  # the angle SVM's formation columns
         first = self.models.get("formation" if self._route == "cascade" else "joint")
         encoder = getattr(getattr(first, "features_", None), "orientation", None)
@@ -181,7 +184,9 @@ class Perceiver:
             return self._crf_group(people, xy, yaw, detections)
         found = detect(xy[:, 0], xy[:, 1], yaw, self.group_params)
         return [
-            self._describe(people, g.members.tolist(), g.center, "world-frame")
+            self._describe(
+                people, g.members.tolist(), g.center, "world-frame", detections.image_size
+            )
             for g in found.groups
         ]
 
@@ -193,10 +198,15 @@ class Perceiver:
             return []
         # The o-space centre: where the members' votes meet (a stride in front of each).
         votes = xy[members] + 0.6 * np.stack([np.cos(yaw[members]), np.sin(yaw[members])], 1)
-        return [self._describe(people, members, votes.mean(axis=0), "crf")]
+        return [self._describe(people, members, votes.mean(axis=0), "crf", detections.image_size)]
 
     def _describe(
-        self, people: list[PersonEstimate], members: list[int], center: np.ndarray, grouping: str
+        self,
+        people: list[PersonEstimate],
+        members: list[int],
+        center: np.ndarray,
+        grouping: str,
+        image_size: tuple[int, int],
     ) -> GroupSeen:
         center = np.asarray(center, dtype=float)
         # The members' values in one pass (a comprehension each would cost a call each).
@@ -217,8 +227,12 @@ class Perceiver:
         widest = math.atan2(spots[0, 1] - center[1], spots[0, 0] - center[0])
         check = formation if formation != "other" else "circle"
         angle = viewing_angle(check, center, widest, (0.0, 0.0))
-        if formation in PAPER_FORMATIONS and self._route is not None:
-            formation, view = self._classify(chosen)
+        if (
+            formation in PAPER_FORMATIONS
+            and self._route is not None
+            and (self._svm_size is None or tuple(image_size) == self._svm_size)
+        ):
+            formation, view = self._classify(chosen, image_size)
             methods["formation"] = methods["view_angle"] = "svm"
         else:  # the geometry's bin only where the SVMs do not give it
             view = viewing_bin(check, angle)
@@ -235,8 +249,11 @@ class Perceiver:
             methods,
         )
 
-    def _classify(self, members: list[PersonEstimate]) -> tuple[str, int]:
-        """Formation and viewing-angle bin of the members from the paper's SVMs.
+    def _classify(
+        self, members: list[PersonEstimate], image_size: tuple[int, int]
+    ) -> tuple[str, int]:
+        """Formation and viewing-angle bin of the members from the paper's SVMs, their poses
+        seen in an image of ``image_size`` (width, height) [px].
 
         Cascade: the formation SVM on the members' encoding, then the angle SVM on the same
         row with the predicted formation's one-hot appended - exactly the angle classifier's
@@ -261,6 +278,7 @@ class Perceiver:
         known = self._shared_view_yaw and None not in view_yaw  # floats or None: `in` is safe
         group = Group(
             np.array(keypoints),  # np.stack, cheaper
+            image_size,
             view_yaw=np.array(view_yaw, dtype=float) if known else None,
             pose_encoding=np.array(encoding) if all_encoded else None,
             pose_boxes=np.array(boxes) if all_boxed else None,
@@ -289,6 +307,17 @@ class Perceiver:
         if len(seen) == 1:  # the usual frame: no distance to compare
             return seen[0]
         return min(seen, key=lambda i: float(np.hypot(*groups[i].center)))
+
+
+def svm_image_size(models: dict[str, Any], route: str | None) -> tuple[int, int] | None:
+    """The image size (width, height) [px] the SVMs of ``route`` read keypoints in: their
+    encoding's ground regressor was trained on that camera. ``None``: any size (no such
+    regressor, or no SVMs). On frames of another size geometry decides instead."""
+    first = models.get("formation" if route == "cascade" else "joint") if route else None
+    ground = getattr(getattr(first, "features_", None), "ground", None)
+    ground = getattr(ground, "estimator", ground)  # a FrozenEstimator holds the regressor
+    size = getattr(ground, "image_size", None)
+    return None if size is None else (int(size[0]), int(size[1]))
 
 
 def svm_route(models: dict[str, Any]) -> str | None:

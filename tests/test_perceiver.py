@@ -142,8 +142,26 @@ def test_the_cascade_is_the_formation_then_angle_classifiers():
     poses = perceiver.detector.detect(frame, np.random.default_rng(0)).poses
     people = perceiver.projector.estimate_all(poses, frame.depth)
     assert len(people) >= 2
+    size = (frame.intrinsics.width, frame.intrinsics.height)
     for members in (people[:2], people[-2:], people[:3]):
-        kind, view = perceiver._classify(members)
-        group = Group(np.stack([p.pose.keypoints for p in members]))
+        kind, view = perceiver._classify(members, size)
+        group = Group(np.stack([p.pose.keypoints for p in members]), size)
         assert kind == perceiver.models["formation"].predict([group])[0]
         assert view == perceiver.models["angle"].predict(with_formations([group], [kind]))[0]
+
+
+def test_frames_of_another_size_are_classified_by_geometry_not_the_svms():
+    # The SVMs' encoding reads keypoints through a ground regressor trained on the simulated
+    # 640 x 480 camera; a camera of another size must not be fed to it as if it were that one.
+    env, frame = rendered(2, formations=["triangle"])
+    mount = CameraMount.from_camera_config(env.config["camera"])
+    poses = Perceiver(frame.intrinsics, mount).detector.detect(frame, np.random.default_rng(0))
+    i = frame.intrinsics
+    big = CameraIntrinsics(2 * i.fx, 2 * i.fy, 2 * i.cx, 2 * i.cy, 2 * i.width, 2 * i.height)
+    scaled = [Pose(p.keypoints * [2.0, 2.0, 1.0], p.score) for p in poses.poses]
+    at_size = Perceiver(frame.intrinsics, mount).from_detections(poses)
+    at_double = Perceiver(big, mount).from_detections(Detections(scaled, (1280, 960)))
+    assert at_size.groups and at_double.groups
+    assert at_size.target_group.methods["formation"] == "svm"
+    assert at_double.target_group.methods["formation"] == "geometry"
+    assert at_double.target_group.view_bin in (-90, -60, -30, 0, 30, 60, 90)
