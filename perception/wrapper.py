@@ -14,8 +14,10 @@ keeps a *map* in the odometry frame (the env's ``odometry``: the robot's start p
   members of the target group, who stand still); out of view it is kept (the robot may be
   turning or backing toward that person) for ``OUT_OF_VIEW_FORGET_S``.
 * **Groups** come from the world-frame group detector run on all tracks, so members seen
-  from earlier viewpoints still count; the target group is the one nearest the previous
-  target's centre (the nearest well-seen group at first).
+  from earlier viewpoints still count, except people walking (a track that moved faster than
+  ``WALKING_SPEED`` over its last ``SPEED_WINDOW_S``: a conversation stands still, and a
+  passer-by facing the group would otherwise join its ring); the target group is the one
+  nearest the previous target's centre (the nearest well-seen group at first).
 * **Spots looked at**: a candidate joining spot the camera sees taken (its depth is someone
   standing there: a member perception had missed) is ruled out for ``TAKEN_MEMORY_S``; one
   it has seen free (it saw past it) is preferred over one it has never looked at.
@@ -77,6 +79,11 @@ SPOT_LOCK_DISTANCE = 2.0  # [m] closer than this, new estimates move the spot ev
 SPOT_JUMP = 0.5  # [m] a new estimate this far from the spot is a different place
 SPOT_CONFIRM = 5  # frames in a row a different place must be seen before the spot moves
 SPOT_INSIST = 90  # frames in a row after which it moves even away from a spot seen free
+# [m/s] a track faster than this is walking, not in a conversation: walkers go 0.5-1.1 m/s,
+# members who step aside for the robot at most 0.2 m/s for under a second
+WALKING_SPEED = 0.3
+SPEED_WINDOW_S = 1.0  # [s] speeds are displacements over this long: a frame's position is
+# off by about 5 cm, which over one 0.1 s step alone would read as 0.5 m/s
 
 
 def _instances_of_poses(instances: np.ndarray, poses: list) -> np.ndarray:
@@ -107,6 +114,18 @@ class Track:
     seen: int = 1
     missed: float = 0.0  # [s] in the camera's view but not detected, since last seen
     member: bool = False  # has been a member of the target group
+    anchor_xy: np.ndarray | None = None  # where it was at anchor_s, for its speed
+    anchor_s: float = 0.0  # [s]
+    speed: float = 0.0  # [m/s] over the last complete SPEED_WINDOW_S
+
+    def update_speed(self, time_s: float) -> None:
+        if self.anchor_xy is None:
+            self.anchor_xy, self.anchor_s = self.xy.copy(), time_s
+            return
+        elapsed = time_s - self.anchor_s
+        if elapsed >= SPEED_WINDOW_S - 1e-9:
+            self.speed = float(np.hypot(*(self.xy - self.anchor_xy))) / elapsed
+            self.anchor_xy, self.anchor_s = self.xy.copy(), time_s
 
 
 class PerceptionObservation(gym.Wrapper):
@@ -236,7 +255,9 @@ class PerceptionObservation(gym.Wrapper):
                 if k not in used and d < best_d:
                     best, best_d = k, d
             if best is None:
-                self.tracks.append(Track(xy, world_yaw, person.confidence, self.time_s))
+                track = Track(xy, world_yaw, person.confidence, self.time_s)
+                track.update_speed(self.time_s)
+                self.tracks.append(track)
                 used.add(len(self.tracks) - 1)
                 continue
             t = self.tracks[best]
@@ -253,6 +274,7 @@ class PerceptionObservation(gym.Wrapper):
             t.last_seen = self.time_s
             t.seen += 1
             t.missed = 0.0
+            t.update_speed(self.time_s)
             used.add(best)
         for k, t in enumerate(self.tracks):
             if k not in used and self._in_view(t.xy, pose, frame):
@@ -358,7 +380,11 @@ class PerceptionObservation(gym.Wrapper):
             del self.obstacles[k]
 
     def _target_group(self) -> dict[str, Any] | None:
-        confirmed = [k for k, t in enumerate(self.tracks) if t.seen >= CONFIRM_SEEN]
+        confirmed = [
+            k
+            for k, t in enumerate(self.tracks)
+            if t.seen >= CONFIRM_SEEN and t.speed <= WALKING_SPEED
+        ]
         if len(confirmed) < 2:
             return None
         xy_all = np.array([t.xy for t in self.tracks])

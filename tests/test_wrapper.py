@@ -117,3 +117,41 @@ def test_a_far_new_spot_must_persist_to_replace_one_seen_free():
     env.spot, env.seen_free, env.candidate = here[0, :2].copy(), [], None
     moved = [env._smoothed_spot(there, center, (5.0, 5.0))[0] for _ in range(SPOT_CONFIRM)]
     assert moved[-2] == 1.0 and moved[-1] == -1.0
+
+
+def test_a_track_reads_its_speed_over_a_window_not_a_frame():
+    from perception.wrapper import SPEED_WINDOW_S, Track
+
+    rng = np.random.default_rng(0)
+    still = Track(np.zeros(2), 0.0, 1.0, 0.0)
+    walker = Track(np.zeros(2), 0.0, 1.0, 0.0)
+    for step in range(40):
+        t = 0.1 * step
+        still.xy = rng.normal(0.0, 0.05, 2)  # 5 cm of estimate noise: 0.5 m/s over one step
+        still.update_speed(t)
+        walker.xy = np.array([0.7 * t, 0.0]) + rng.normal(0.0, 0.05, 2)
+        walker.update_speed(t)
+        if t >= SPEED_WINDOW_S:
+            assert still.speed < 0.2, t
+            assert 0.5 < walker.speed < 0.9, t
+
+
+def test_someone_walking_past_is_not_taken_into_the_group():
+    from perception.wrapper import Track
+
+    env = make({"scene": {"outliers": [0, 0], "clutter": [0, 0], "formations": ["L-shaped"]}})
+    env.reset(seed=0)
+
+    # Two people face to face 1.2 m apart, and a third 0.8 m from their shared space,
+    # facing it: standing still, a third member of their ring; walking, a passer-by.
+    def track(x, y, yaw, speed):
+        t = Track(np.array([x, y]), yaw, 0.9, env.time_s, seen=10)
+        t.speed = speed
+        return t
+
+    for speed, expected in ((0.0, {0, 1, 2}), (0.8, {0, 1})):
+        env.tracks = [track(3.0, 0.6, -np.pi / 2, 0.0), track(3.0, -0.6, np.pi / 2, 0.0)]
+        env.tracks.append(track(3.8, 0.0, np.pi, speed))
+        env.target_center, env.target_members = None, set()
+        group = env._target_group()
+        assert group is not None and set(group["members"]) == expected, speed
