@@ -114,14 +114,13 @@ class Track:
     seen: int = 1
     missed: float = 0.0  # [s] in the camera's view but not detected, since last seen
     member: bool = False  # has been a member of the target group
-    anchor_xy: np.ndarray | None = None  # where it was at anchor_s, for its speed
-    anchor_s: float = 0.0  # [s]
     speed: float = 0.0  # [m/s] over the last complete SPEED_WINDOW_S
 
+    def __post_init__(self) -> None:
+        # Where it was at anchor_s: its speed is the displacement since.
+        self.anchor_xy, self.anchor_s = self.xy.copy(), self.last_seen
+
     def update_speed(self, time_s: float) -> None:
-        if self.anchor_xy is None:
-            self.anchor_xy, self.anchor_s = self.xy.copy(), time_s
-            return
         elapsed = time_s - self.anchor_s
         if elapsed >= SPEED_WINDOW_S - 1e-9:
             self.speed = float(np.hypot(*(self.xy - self.anchor_xy))) / elapsed
@@ -255,9 +254,7 @@ class PerceptionObservation(gym.Wrapper):
                 if k not in used and d < best_d:
                     best, best_d = k, d
             if best is None:
-                track = Track(xy, world_yaw, person.confidence, self.time_s)
-                track.update_speed(self.time_s)
-                self.tracks.append(track)
+                self.tracks.append(Track(xy, world_yaw, person.confidence, self.time_s))
                 used.add(len(self.tracks) - 1)
                 continue
             t = self.tracks[best]
