@@ -10,7 +10,9 @@ layers that give the action mean, and the log standard deviation) as a policy fi
   :func:`frame_features`), ``net_arch`` (hidden layer widths), ``activation`` (``"tanh"`` or
   ``"relu"``), ``shield`` (optional, default false: the network runs behind the clearance
   shield of :mod:`controllers.safety`), ``action`` (``low``/``high`` the mean is clipped
-  to; the env scales [-1, 1] to speeds itself), ``weights_sha256`` (of the ``.npz``) and
+  to; the env scales [-1, 1] to speeds itself; ``max_speed``, optional, default 0.6, the
+  training env's ``robot.max_speed`` [m/s]: the speed the shield takes a forward command
+  of 1 to mean), ``weights_sha256`` (of the ``.npz``) and
   ``training`` (command, wall time, measured figures, the configuration).
 * ``NAME.npz``, the arrays, loaded with ``allow_pickle=False``: ``obs_scale`` (65 factors one
   raw observation is multiplied by, the same the training applied), ``w0, b0, w1, b1, ...``
@@ -34,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.safety import shield_actions
+from controllers.safety import MAX_SPEED, shield_actions
 from fjoin_env import observation as O
 
 FORMAT = "fjoin-ppo-mlp"
@@ -160,7 +162,8 @@ class NumpyMlpPolicy:
     is the ``(n, frame_stack, 65)`` history of :func:`stack_frames`: pass back what
     ``predict`` returned, and ``episode_start`` (or ``state=None``) at a new episode. With
     ``shield`` the action passes :func:`controllers.safety.shield_actions` last (a forward
-    command that would run into someone seen becomes zero).
+    command that would run into someone seen becomes zero), which reads a forward command of
+    1 as ``max_speed`` [m/s]: the ``robot.max_speed`` of the env the policy drives.
     """
 
     def __init__(
@@ -176,6 +179,7 @@ class NumpyMlpPolicy:
         frame_stack: int = 1,
         features: str = "raw",
         shield: bool = False,
+        max_speed: float = MAX_SPEED,
     ) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {activation!r}; choose one of {ACTIVATIONS}")
@@ -184,6 +188,7 @@ class NumpyMlpPolicy:
         self.frame_stack = frame_stack
         self.features = features
         self.shield = bool(shield)
+        self.max_speed = _check_max_speed(max_speed)
         self.weights = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in weights]
         self.log_std = np.asarray(log_std, np.float64)
         self.obs_scale = np.asarray(obs_scale, np.float64)
@@ -239,8 +244,16 @@ class NumpyMlpPolicy:
             action = action + np.exp(self.log_std) * self.rng.standard_normal(action.shape)
         action = np.clip(action, self.action_low, self.action_high).astype(np.float32)
         if self.shield:
-            action = shield_actions(batch, action)
+            action = shield_actions(batch, action, self.max_speed)
         return (action[0] if obs.ndim == 1 else action), state
+
+
+def _check_max_speed(max_speed: Any) -> float:
+    if isinstance(max_speed, bool) or not isinstance(max_speed, (int, float)):
+        raise PolicyFileError(f"max_speed must be a number [m/s], got {max_speed!r}")
+    if not (np.isfinite(max_speed) and max_speed > 0.0):
+        raise PolicyFileError(f"max_speed must be a positive speed [m/s], got {max_speed!r}")
+    return float(max_speed)
 
 
 def _check_frame_stack(frame_stack: Any) -> None:
@@ -293,12 +306,16 @@ def load_policy(
     path: str | Path | None = None,
     rng: np.random.Generator | None = None,
     shield: bool | None = None,
+    max_speed: float | None = None,
 ) -> NumpyMlpPolicy:
     """Load a policy pair (``NAME.json`` + ``NAME.npz``; either path will do).
 
     ``None`` loads the shipped policy, :data:`DEFAULT_POLICY`. ``shield`` overrides the
     header's ``"shield"`` (whether the policy runs behind the clearance shield of
-    :mod:`controllers.safety`; absent means no): ``False`` runs the bare network. Raises
+    :mod:`controllers.safety`; absent means no): ``False`` runs the bare network.
+    ``max_speed`` [m/s] overrides the header's ``action.max_speed``: give the
+    ``robot.max_speed`` of an env configured otherwise than the policy was trained on, so
+    that the shield looks as far ahead as the robot drives. Raises
     :class:`PolicyFileError` naming the problem for a missing or corrupt file, a checksum
     mismatch, an unknown format or version, or a network that does not take the env's
     65-float observation.
@@ -329,9 +346,14 @@ def load_policy(
         raise PolicyFileError(
             f"{header_path}: shield must be true or false, got {trained_shield!r}"
         )
+    action = header.get("action", {})
+    if not isinstance(action, dict):
+        raise PolicyFileError(f"{header_path}: action must be an object, got {action!r}")
     try:
         _check_frame_stack(frame_stack)
         _check_features(features)
+        trained_speed = _check_max_speed(action.get("max_speed", MAX_SPEED))
+        speed = trained_speed if max_speed is None else _check_max_speed(max_speed)
     except PolicyFileError as err:
         raise PolicyFileError(f"{header_path}: {err}") from None
     raw = arrays_path.read_bytes()
@@ -353,7 +375,6 @@ def load_policy(
     if missing:
         raise PolicyFileError(f"{arrays_path} lacks arrays {missing}")
     weights = [(arrays[f"w{i}"], arrays[f"b{i}"]) for i in range(n_layers)]
-    action = header.get("action", {})
     return NumpyMlpPolicy(
         weights,
         arrays["log_std"],
@@ -366,6 +387,7 @@ def load_policy(
         frame_stack=frame_stack,
         features=features,
         shield=trained_shield if shield is None else bool(shield),
+        max_speed=speed,
     )
 
 
@@ -379,12 +401,15 @@ def save_policy(
     frame_stack: int = 1,
     features: str = "raw",
     shield: bool = False,
+    max_speed: float = MAX_SPEED,
 ) -> tuple[Path, Path]:
     """Write a policy pair; returns (header, arrays) paths. Float32 keeps it small.
-    ``shield``: the policy runs behind :mod:`controllers.safety`'s shield by default."""
+    ``shield``: the policy runs behind :mod:`controllers.safety`'s shield by default;
+    ``max_speed``: the training env's ``robot.max_speed`` [m/s]."""
     header_path, arrays_path = _pair(Path(path))
     _check_frame_stack(frame_stack)
     _check_features(features)
+    max_speed = _check_max_speed(max_speed)
     _check_shapes(
         [(np.asarray(w), np.asarray(b)) for w, b in weights],
         np.asarray(log_std),
@@ -413,6 +438,7 @@ def save_policy(
             "low": -1.0,
             "high": 1.0,
             "meaning": "forward and turn commands; the env scales them to its speed limits",
+            "max_speed": max_speed,
         },
         "weights_sha256": hashlib.sha256(arrays_path.read_bytes()).hexdigest(),
         "training": training,

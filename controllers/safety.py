@@ -49,10 +49,15 @@ def shield_action(obs: np.ndarray, action: np.ndarray, max_speed: float = MAX_SP
     return shielded
 
 
-def shield_actions(observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """:func:`shield_action` over a batch: ``(n, 65)`` observations, ``(n, 2)`` actions."""
+def shield_actions(
+    observations: np.ndarray, actions: np.ndarray, max_speed: float = MAX_SPEED
+) -> np.ndarray:
+    """:func:`shield_action` over a batch: ``(n, 65)`` observations, ``(n, 2)`` actions;
+    ``max_speed`` [m/s] is the env's ``robot.max_speed``, what a forward command of 1 asks."""
     obs = np.asarray(observations, dtype=np.float64).reshape(-1, O.SIZE)
     acts = np.asarray(actions, dtype=np.float32).reshape(-1, 2)
     if len(obs) != len(acts):
         raise ValueError(f"{len(obs)} observations but {len(acts)} actions")
-    return np.stack([shield_action(o, a) for o, a in zip(obs, acts)]) if len(obs) else acts
+    if not len(obs):
+        return acts
+    return np.stack([shield_action(o, a, max_speed) for o, a in zip(obs, acts)])

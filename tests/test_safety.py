@@ -109,6 +109,47 @@ def test_policy_files_say_whether_they_run_behind_the_shield(tmp_path):
     assert load_policy(header).shield is False  # files from before the shield: none
 
 
+def test_the_shield_looks_as_far_ahead_as_the_robot_drives(tmp_path):
+    # 0.8 m ahead: a full forward command at 0.6 m/s runs 0.24 m in the lookahead (clear by
+    # 0.04 m), at 1.2 m/s 0.48 m (0.32 m from the person: blocked).
+    obs = observation(people=[(0.8, 0.0)])
+    full = np.array([[1.0, 0.0]])
+    np.testing.assert_array_equal(shield_actions(obs[None], full), full)
+    np.testing.assert_array_equal(shield_actions(obs[None], full, max_speed=1.2), [[0.0, 0.0]])
+    policy = forward_policy(shield=True)
+    header, _ = save_policy(
+        tmp_path / "p.json",
+        policy.weights,
+        policy.log_std,
+        policy.obs_scale,
+        "tanh",
+        {},
+        shield=True,
+        max_speed=1.2,
+    )
+    assert '"max_speed": 1.2' in header.read_text()
+    fast = load_policy(header)
+    assert fast.max_speed == 1.2
+    np.testing.assert_allclose(fast.predict(obs, deterministic=True)[0], [0.0, 0.3], rtol=1e-6)
+    slow = load_policy(header, max_speed=0.6)  # the env it drives is configured otherwise
+    np.testing.assert_allclose(slow.predict(obs, deterministic=True)[0], [1.0, 0.3], rtol=1e-6)
+    data = header.read_text()
+    for bad in ('"fast"', "-1.0", "true"):
+        header.write_text(data.replace('"max_speed": 1.2', f'"max_speed": {bad}'))
+        with pytest.raises(ValueError, match="max_speed"):
+            load_policy(header)
+    header.write_text(data.replace(',\n    "max_speed": 1.2', ""))
+    assert load_policy(header).max_speed == 0.6  # files from before: the env's default
+    with pytest.raises(ValueError, match="max_speed"):
+        load_policy(header, max_speed=float("nan"))
+
+
+def test_the_shipped_policy_was_trained_at_the_default_speed():
+    from fjoin_env.config import default_config
+
+    assert load_policy().max_speed == default_config()["robot"]["max_speed"]
+
+
 def test_training_env_runs_actions_behind_the_shield():
     config = ppo_train.load_config()
     config.update(observation="oracle", frame_stack=1, shield="train")

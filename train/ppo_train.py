@@ -205,8 +205,9 @@ class ShieldedActions(gym.Wrapper):
     def step(self, action: Any):
         from controllers.safety import shield_action
 
+        max_speed = float(self.env.unwrapped.config["robot"]["max_speed"])
         obs, reward, terminated, truncated, info = self.env.step(
-            shield_action(self.last_observation, np.asarray(action))
+            shield_action(self.last_observation, np.asarray(action), max_speed)
         )
         self.last_observation = obs
         return obs, reward, terminated, truncated, info
@@ -656,7 +657,16 @@ def numpy_policy(policy: Any, config: dict[str, Any]) -> Any:
         frame_stack=int(config["frame_stack"]),
         features=config["features"],
         shield=config["shield"] == "train",
+        max_speed=robot_max_speed(config),
     )
+
+
+def robot_max_speed(config: dict[str, Any]) -> float:
+    """The training env's ``robot.max_speed`` [m/s]: what the shield reads a forward command
+    of 1 as, recorded in the policy file."""
+    from fjoin_env.config import default_config, merge_config
+
+    return float(merge_config(default_config(), config.get("env_config"))["robot"]["max_speed"])
 
 
 # -- training --------------------------------------------------------------------------------
@@ -909,6 +919,7 @@ def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict
         frame_stack=int(config["frame_stack"]),
         features=config["features"],
         shield=config["shield"] != "off",
+        max_speed=robot_max_speed(config),
     )
     report["policy"] = {
         "header": str(header),
