@@ -401,6 +401,23 @@ def test_teacher_is_the_scripted_controller_until_it_arrives():
     np.testing.assert_array_equal(teacher.predict(near)[0], [0.0, 0.0])
 
 
+def test_the_teacher_and_the_shield_take_the_training_envs_speed_limits():
+    config = tiny_config()
+    assert ppo_train.robot_limits(config) == {"max_speed": 0.6, "max_turn_rate": 1.2}
+    config["env_config"] = dict(
+        config["env_config"], robot={"max_speed": 0.9, "max_turn_rate": 1.5}
+    )
+    assert ppo_train.robot_limits(config) == {"max_speed": 0.9, "max_turn_rate": 1.5}
+    before = dict(ppo_train._WORKER)
+    ppo_train._init_worker(config)  # what each worker process does
+    expert = ppo_train._WORKER["expert"].controller
+    ppo_train._WORKER.pop("threads").restore_original_limits()
+    ppo_train._WORKER.clear()
+    ppo_train._WORKER.update(before)
+    assert (expert.max_speed, expert.max_turn_rate) == (0.9, 1.5)
+    assert ppo_train.numpy_policy(ppo_train.make_policy(config), config).max_speed == 0.9
+
+
 def test_expert_labels_every_step_whoever_drives():
     config = tiny_config()
     env = ppo_train.make_base_env(config)

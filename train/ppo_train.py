@@ -299,10 +299,13 @@ class Teacher:
     stands still. Everywhere else its actions are the controller's own.
     """
 
-    def __init__(self, arrive_radius: float) -> None:
+    def __init__(
+        self, arrive_radius: float, max_speed: float = 0.6, max_turn_rate: float = 1.2
+    ) -> None:
         from controllers.scripted import ScriptedJoinController
 
-        self.controller = ScriptedJoinController()
+        # The env's speed limits: the controller's commands are fractions of them.
+        self.controller = ScriptedJoinController(max_speed=max_speed, max_turn_rate=max_turn_rate)
         self.arrive_radius = float(arrive_radius)
 
     def predict(
@@ -334,7 +337,10 @@ def _init_worker(config: dict[str, Any]) -> None:
     cv2.setNumThreads(1)  # one core per worker: OpenCV's threads only slow small frames down
     _WORKER["threads"] = threadpool_limits(1)
     _WORKER["env"] = make_base_env(config)
-    _WORKER["expert"] = Teacher(config["teacher"]["arrive_radius"])
+    robot = robot_limits(config)
+    _WORKER["expert"] = Teacher(
+        config["teacher"]["arrive_radius"], robot["max_speed"], robot["max_turn_rate"]
+    )
 
 
 def _work(job: EpisodeJob) -> dict[str, Any]:
@@ -657,16 +663,17 @@ def numpy_policy(policy: Any, config: dict[str, Any]) -> Any:
         frame_stack=int(config["frame_stack"]),
         features=config["features"],
         shield=config["shield"] == "train",
-        max_speed=robot_max_speed(config),
+        max_speed=robot_limits(config)["max_speed"],
     )
 
 
-def robot_max_speed(config: dict[str, Any]) -> float:
-    """The training env's ``robot.max_speed`` [m/s]: what the shield reads a forward command
-    of 1 as, recorded in the policy file."""
+def robot_limits(config: dict[str, Any]) -> dict[str, float]:
+    """The training env's ``robot`` speed limits: ``max_speed`` [m/s] (what the shield reads
+    a forward command of 1 as, recorded in the policy file) and ``max_turn_rate`` [rad/s]."""
     from fjoin_env.config import default_config, merge_config
 
-    return float(merge_config(default_config(), config.get("env_config"))["robot"]["max_speed"])
+    robot = merge_config(default_config(), config.get("env_config"))["robot"]
+    return {"max_speed": float(robot["max_speed"]), "max_turn_rate": float(robot["max_turn_rate"])}
 
 
 # -- training --------------------------------------------------------------------------------
@@ -919,7 +926,7 @@ def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict
         frame_stack=int(config["frame_stack"]),
         features=config["features"],
         shield=config["shield"] != "off",
-        max_speed=robot_max_speed(config),
+        max_speed=robot_limits(config)["max_speed"],
     )
     report["policy"] = {
         "header": str(header),
