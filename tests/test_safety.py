@@ -88,17 +88,15 @@ def test_a_shielded_policy_stops_short_of_a_person_and_still_turns():
     np.testing.assert_allclose(batch, [[0.0, 0.3], [1.0, 0.3]], rtol=1e-6)
 
 
-def test_policy_files_say_whether_they_run_behind_the_shield(tmp_path):
+def saved_forward_policy(path, **header):
+    """:func:`forward_policy` written to ``path`` with ``header`` options; the header path."""
     policy = forward_policy(shield=False)
-    header, _ = save_policy(
-        tmp_path / "p.json",
-        policy.weights,
-        policy.log_std,
-        policy.obs_scale,
-        "tanh",
-        {},
-        shield=True,
-    )
+    weights, log_std, scale = policy.weights, policy.log_std, policy.obs_scale
+    return save_policy(path, weights, log_std, scale, "tanh", {}, **header)[0]
+
+
+def test_policy_files_say_whether_they_run_behind_the_shield(tmp_path):
+    header = saved_forward_policy(tmp_path / "p.json", shield=True)
     assert load_policy(header).shield is True
     assert load_policy(header, shield=False).shield is False  # the bare network, on request
     data = header.read_text()
@@ -116,17 +114,7 @@ def test_the_shield_looks_as_far_ahead_as_the_robot_drives(tmp_path):
     full = np.array([[1.0, 0.0]])
     np.testing.assert_array_equal(shield_actions(obs[None], full), full)
     np.testing.assert_array_equal(shield_actions(obs[None], full, max_speed=1.2), [[0.0, 0.0]])
-    policy = forward_policy(shield=True)
-    header, _ = save_policy(
-        tmp_path / "p.json",
-        policy.weights,
-        policy.log_std,
-        policy.obs_scale,
-        "tanh",
-        {},
-        shield=True,
-        max_speed=1.2,
-    )
+    header = saved_forward_policy(tmp_path / "p.json", shield=True, max_speed=1.2)
     assert '"max_speed": 1.2' in header.read_text()
     fast = load_policy(header)
     assert fast.max_speed == 1.2
