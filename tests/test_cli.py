@@ -39,6 +39,33 @@ def test_demo_rejects_a_bad_scene_argument():
         main(["demo", "--scene", "missing.json:3"])
 
 
+def test_bad_input_ends_with_one_line_naming_it(tmp_path, capsys):
+    assert main(["demo", "--formation", "hexagon"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("fjoin demo: unknown formation 'hexagon'")
+    assert "Traceback" not in "".join(err)
+    not_a_policy = tmp_path / "p.json"
+    not_a_policy.write_text("{not json")
+    (tmp_path / "p.npz").write_bytes(b"")
+    argv = ["evaluate", "--controller", "ppo", "--policy", str(not_a_policy), "--episodes", "1"]
+    assert main(argv) == 2
+    assert "not valid JSON" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="ppo only"):
+        main(["evaluate", "--controller", "scripted", "--policy", str(not_a_policy)])
+    with pytest.raises(SystemExit, match="exclude each other"):
+        main(["demo", "--scene", f"{not_a_policy}:0", "--formation", "circle"])
+    with pytest.raises(SystemExit, match="folder"):
+        main(["demo", "--scene", f"{tmp_path}:0"])
+    for argv in (
+        ["demo", "--max-steps", "0"],
+        ["bench", "--frames", "-2"],
+        ["bench", "--steps", "x"],
+    ):
+        with pytest.raises(SystemExit):
+            build_parser().parse_args(argv)
+    assert "must be at least 1" in capsys.readouterr().err
+
+
 def test_bench_prints_every_figure(capsys):
     report = run_json(capsys, ["bench", "--json", "--steps", "300", "--frames", "10"])
     for key in (

@@ -16,10 +16,16 @@ from typing import Any
 
 import numpy as np
 
+from train.cli import positive_int
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--steps", type=int, default=20000, help="env steps per measurement")
-    parser.add_argument("--frames", type=int, default=1000, help="frames per camera measurement")
+    parser.add_argument(
+        "--steps", type=positive_int, default=20000, help="env steps per measurement"
+    )
+    parser.add_argument(
+        "--frames", type=positive_int, default=1000, help="frames per camera measurement"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 

@@ -4,12 +4,18 @@ Every module behind a subcommand offers ``add_arguments(parser)`` and ``run(args
 keeps its heavy imports (torch, the renderer) inside ``run``, so building the parser stays
 cheap and ``fjoin demo`` never imports torch. Where a subcommand reports results it takes
 ``--json`` and then prints exactly one JSON object on stdout; progress and logs go to stderr.
+
+A bad input the code names (a ``ValueError``, ``KeyError`` or ``OSError``: an unknown
+formation, a file that is not a policy or a recording, a config key that does not exist) ends
+the command with ``fjoin COMMAND: the message`` on stderr and exit status 2, not a traceback;
+``FJOIN_TRACEBACK=1`` shows the traceback instead.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 # name -> (module, help). "train" has its own second level.
@@ -23,6 +29,17 @@ TRAIN_COMMANDS: dict[str, tuple[str, str]] = {
     "perception": ("train.perception_train", "generate data, train and evaluate perception"),
     "ppo": ("train.ppo_train", "train a PPO joining policy"),
 }
+
+
+def positive_int(text: str) -> int:
+    """An argparse ``type``: a whole number of at least 1 (steps, frames, episodes)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,7 +64,16 @@ def _add(sub: argparse._SubParsersAction, name: str, module: str, help_text: str
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return int(importlib.import_module(args._module).run(args) or 0)
+    try:
+        return int(importlib.import_module(args._module).run(args) or 0)
+    except (ValueError, KeyError, OSError) as err:
+        if os.environ.get("FJOIN_TRACEBACK") == "1":
+            raise
+        command = " ".join(filter(None, [args.command, getattr(args, "what", None)]))
+        # A KeyError's str() is the repr of its key; its message is its first argument.
+        message = err.args[0] if isinstance(err, KeyError) and err.args else err
+        print(f"fjoin {command}: {message}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

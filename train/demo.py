@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from train.cli import positive_int
+
 METRIC_KEYS = (
     "success", "collision", "final_position_error", "heading_error_deg", "stopping_distance",
     "stopping_distance_error", "approach_angle_deg", "ospace_intrusion_steps",
@@ -62,7 +64,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE:FRAME",
         help="a recorded frame (shared groups schema) instead of a generated scene",
     )
-    parser.add_argument("--max-steps", type=int, default=600)
+    parser.add_argument(
+        "--max-steps", type=positive_int, default=600, help="episode length limit (default 600)"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -75,7 +79,10 @@ def episode_config(args: argparse.Namespace) -> dict[str, Any]:
         if not path or not frame.lstrip("-").isdigit():
             raise SystemExit(f"--scene takes FILE:FRAME (a frame number), got {args.scene!r}")
         if not Path(path).is_file():
-            raise SystemExit(f"--scene: no such file {path!r}")
+            what = "a folder, not a file" if Path(path).is_dir() else "no such file"
+            raise SystemExit(f"--scene: {path!r} is {what}")
+        if args.formation:
+            raise SystemExit("--scene and --formation exclude each other: a frame has its groups")
         config["scene"]["recorded"] = {"path": path, "frame": int(frame)}
     return config
 

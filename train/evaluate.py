@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from train.cli import positive_int
+
 CONTROLLERS = ("scripted", "oracle", "goto", "ppo")
 RATE_KEYS = ("success_rate", "collision_rate", "ospace_intrusion_rate")
 MEDIAN_KEYS = {
@@ -36,13 +38,23 @@ MEDIAN_KEYS = {
 }
 MEAN_KEYS = {"personal_space_violations_mean": "personal_space_violations"}
 SHIELD_CHOICES = ("policy", "on", "off")
+# The GIF is an overview of a few episodes: every GIF_STRIDE-th step at GIF_SCALE of the
+# render's size (full frames of every other step made 137 MB and took 55 s for three).
+GIF_STRIDE = 4
+GIF_SCALE = 0.5
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--controller", choices=CONTROLLERS, default="scripted")
-    parser.add_argument("--episodes", type=int, default=50)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--policy", type=Path, default=None, help="PPO policy file (ppo only)")
+    parser.add_argument(
+        "--controller", choices=CONTROLLERS, default="scripted", help="(default scripted)"
+    )
+    parser.add_argument("--episodes", type=positive_int, default=50, help="(default 50)")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="episode k runs on seed SEED + k (default 0)"
+    )
+    parser.add_argument(
+        "--policy", type=Path, default=None, help="PPO policy file (ppo only; default shipped)"
+    )
     parser.add_argument(
         "--shield",
         choices=SHIELD_CHOICES,
@@ -57,13 +69,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="folder for the trajectory plot and the GIF (default fjoin_eval)",
     )
     parser.add_argument(
-        "--gif-episodes", type=int, default=3, help="episodes recorded into the GIF (0: none)"
+        "--gif-episodes",
+        type=int,
+        default=3,
+        help="episodes recorded into the GIF (0: none; default 3)",
     )
     parser.add_argument(
         "--workers",
         type=int,
         default=1,
-        help="processes running episodes side by side (same episodes, same figures)",
+        help="processes running episodes side by side (same episodes, same figures; default 1)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
@@ -313,17 +328,31 @@ def print_table(report: dict[str, Any]) -> None:
         print(f"{name:<14}{stats['episodes']:>4}" + "".join(f"{stats[c]:>10.3f}" for c in cols))
 
 
+def _gif_frame(frame: np.ndarray) -> np.ndarray:
+    import cv2
+
+    h, w = frame.shape[:2]
+    size = (max(1, round(w * GIF_SCALE)), max(1, round(h * GIF_SCALE)))
+    return cv2.resize(frame, size, interpolation=cv2.INTER_AREA)
+
+
 def run(args: argparse.Namespace) -> int:
     import imageio.v3 as iio
 
     if args.episodes < 1:
         raise SystemExit("--episodes must be at least 1")
-    record = max(0, args.gif_episodes)
+    if args.gif_episodes < 0:
+        raise SystemExit("--gif-episodes must be 0 (no GIF) or more")
+    record = args.gif_episodes
     if args.workers < 1:
         raise SystemExit("--workers must be at least 1")
     if args.shield != "policy" and args.controller != "ppo":
         raise SystemExit("--shield applies to --controller ppo only")
+    if args.policy is not None and args.controller != "ppo":
+        raise SystemExit("--policy applies to --controller ppo only")
     shield = None if args.shield == "policy" else args.shield == "on"
+    if args.controller == "ppo":
+        make_controller("ppo", args.policy, shield)  # a bad policy file fails before any episode
     report, episodes, recorded = evaluate(
         args.controller,
         args.episodes,
@@ -335,9 +364,9 @@ def run(args: argparse.Namespace) -> int:
     )
     files = {"trajectories": str(plot_trajectories(episodes, args.out / "trajectories.png"))}
     if recorded:
-        frames = [f for e in recorded for f in e["frames"][::2]]
+        frames = [_gif_frame(f) for e in recorded for f in e["frames"][::GIF_STRIDE]]
         gif = args.out / "episodes.gif"
-        iio.imwrite(gif, np.stack(frames), duration=150, loop=0)
+        iio.imwrite(gif, np.stack(frames), duration=100 * GIF_STRIDE, loop=0)
         files["gif"] = str(gif)
     report["files"] = files
     if args.json:
