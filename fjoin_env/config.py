@@ -80,7 +80,7 @@ def default_config() -> dict[str, Any]:
             "ospace_margin": 0.1,  # [m] inside the ring minus this counts as o-space intrusion
         },
         "observation": {
-            "n_people": 5,  # nearest people described in the vector observation
+            "n_people": 5,  # nearest people described in the vector observation (fixed)
             "max_range": 12.0,  # [m] clip of relative positions
         },
         "camera": {},  # the ego camera's settings, see fjoin_env.camera.default_camera_config
@@ -108,8 +108,28 @@ def merge_config(base: dict[str, Any], override: dict[str, Any] | None, path: st
         elif isinstance(merged[key], dict) and merged[key] and value is not None:
             raise TypeError(f"config key {where!r} takes a dict, got {type(value).__name__}")
         else:
+            _check_type(merged[key], value, where)
             merged[key] = copy.deepcopy(value)
     return merged
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_type(default: Any, value: Any, where: str) -> None:
+    """A value of the kind its default is: a number for a number, true/false for a flag, a
+    list for a list (a string where a list is due is the mistake this catches)."""
+    if isinstance(default, bool):
+        ok, kind = isinstance(value, bool), "true or false"
+    elif _is_number(default):
+        ok, kind = _is_number(value), "a number"
+    elif isinstance(default, list):
+        ok, kind = isinstance(value, (list, tuple)), "a list"
+    else:
+        return  # a name or None by default: the validation knows what else it may be
+    if not ok:
+        raise ValueError(f"config key {where!r} takes {kind}, got {value!r}")
 
 
 def validate_config(config: dict[str, Any]) -> dict[str, Any]:
@@ -145,8 +165,38 @@ def validate_config(config: dict[str, Any]) -> dict[str, Any]:
     for key in ("max_speed", "max_turn_rate", "max_accel", "max_angular_accel", "radius"):
         if not config["robot"][key] > 0:
             raise ValueError(f"config robot.{key} must be > 0")
-    _range(config["robot"]["start_distance"], "robot.start_distance")
+    if _range(config["robot"]["start_distance"], "robot.start_distance")[0] <= 0:
+        raise ValueError("config robot.start_distance must be > 0")
+    if _range(config["people"]["walker_speed"], "people.walker_speed")[0] < 0:
+        raise ValueError("config people.walker_speed must be >= 0")
+    # A tolerance of 0 is allowed: it keeps an episode running to its time limit.
+    for section, key in (
+        ("success", "position_tolerance"),
+        ("success", "heading_tolerance"),
+        ("social", "personal_space"),
+        ("social", "ospace_margin"),
+    ):
+        if not config[section][key] >= 0:
+            raise ValueError(f"config {section}.{key} must be >= 0")
+    _check_observation(config["observation"])
+    if config["camera"]:
+        from fjoin_env.camera import camera_config
+
+        camera_config(config["camera"])  # unknown or bad camera keys, ego camera or not
     return config
+
+
+def _check_observation(observation: dict[str, Any]) -> None:
+    from fjoin_env.observation import N_PEOPLE
+
+    # The vector's layout is fixed (fjoin_env.observation): the key says what it is.
+    if observation["n_people"] != N_PEOPLE:
+        raise ValueError(
+            f"config observation.n_people is fixed at {N_PEOPLE} (the vector observation's "
+            f"layout, fjoin_env.observation), got {observation['n_people']!r}"
+        )
+    if not observation["max_range"] > 0:
+        raise ValueError("config observation.max_range must be > 0")
 
 
 def _range(value: Any, name: str) -> tuple[float, float]:

@@ -217,6 +217,30 @@ def test_unknown_config_keys_and_names_raise():
         JoinEnv().reset(seed=0, options={"difficulty": 3})
 
 
+@pytest.mark.parametrize(
+    ("config", "message"),
+    [
+        ({"robot": {"max_speed": "fast"}}, "robot.max_speed' takes a number, got 'fast'"),
+        ({"rewards": {"success": None}}, "rewards.success' takes a number"),
+        ({"scene": {"formations": "triangle"}}, "scene.formations' takes a list"),
+        ({"render": {"ego": 1}}, "render.ego' takes true or false"),
+        ({"robot": {"start_distance": [-5.0, -2.0]}}, "robot.start_distance must be > 0"),
+        ({"people": {"walker_speed": [-1.0, -0.5]}}, "people.walker_speed must be >= 0"),
+        ({"success": {"position_tolerance": -1.0}}, "success.position_tolerance must be >= 0"),
+        ({"social": {"personal_space": -3.0}}, "social.personal_space must be >= 0"),
+        ({"observation": {"n_people": 8}}, "n_people is fixed at 5"),
+    ],
+)
+def test_config_values_of_the_wrong_kind_name_their_key(config, message):
+    with pytest.raises(ValueError, match=message):
+        JoinEnv(config=config)
+
+
+def test_camera_keys_are_checked_without_an_ego_camera_too():
+    with pytest.raises(KeyError, match="camera.fovx"):
+        JoinEnv(observation="oracle", config={"camera": {"fovx": 1.0}})
+
+
 def test_step_before_reset_raises():
     with pytest.raises(RuntimeError, match="reset"):
         JoinEnv().step(np.zeros(2))
