@@ -320,10 +320,16 @@ def load_policy(
     mismatch, an unknown format or version, or a network that does not take the env's
     65-float observation.
     """
-    header_path, arrays_path = _pair(Path(path) if path is not None else DEFAULT_POLICY)
-    for p in (header_path, arrays_path):
-        if not p.is_file():
-            raise PolicyFileError(f"policy file not found: {p}")
+    given = Path(path) if path is not None else DEFAULT_POLICY
+    header_path, arrays_path = _pair(given)
+    missing_files = [p for p in (header_path, arrays_path) if not p.is_file()]
+    if len(missing_files) == 2 or given in missing_files:
+        raise PolicyFileError(f"policy file not found: {given}")
+    if missing_files:
+        raise PolicyFileError(
+            f"policy {given} lacks its other half {missing_files[0]} (a policy is NAME.json "
+            "with NAME.npz beside it)"
+        )
     try:
         header = json.loads(header_path.read_text())
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
@@ -356,6 +362,10 @@ def load_policy(
         speed = trained_speed if max_speed is None else _check_max_speed(max_speed)
     except PolicyFileError as err:
         raise PolicyFileError(f"{header_path}: {err}") from None
+    if not isinstance(header.get("weights_sha256"), str):
+        raise PolicyFileError(
+            f"{header_path} has no weights_sha256 (the checksum of {arrays_path.name})"
+        )
     raw = arrays_path.read_bytes()
     if hashlib.sha256(raw).hexdigest() != header.get("weights_sha256"):
         raise PolicyFileError(
@@ -375,6 +385,12 @@ def load_policy(
     if missing:
         raise PolicyFileError(f"{arrays_path} lacks arrays {missing}")
     weights = [(arrays[f"w{i}"], arrays[f"b{i}"]) for i in range(n_layers)]
+    widths = [int(np.shape(w)[0]) for w, _ in weights[:-1]]
+    if widths != header.get("net_arch"):
+        raise PolicyFileError(
+            f"{header_path} says net_arch {header.get('net_arch')}, {arrays_path.name} holds "
+            f"hidden layers of {widths}"
+        )
     return NumpyMlpPolicy(
         weights,
         arrays["log_std"],

@@ -97,6 +97,8 @@ class ScriptedJoinController:
         obs = np.asarray(observation, dtype=np.float64)
         if obs.shape[-1] != O.SIZE or obs.ndim not in (1, 2):
             raise ValueError(f"expected observations of {O.SIZE} values, got shape {obs.shape}")
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("observation contains NaN or infinite values")
         batch = obs.reshape(-1, O.SIZE)
         if state is None or len(state) != len(batch):
             state = [Memory() for _ in batch]

@@ -128,6 +128,23 @@ def test_missing_file(tmp_path):
         load_policy(tmp_path / "policy.zip")
 
 
+def test_half_a_policy_or_no_checksum_is_named(policy_file):
+    header, arrays = policy_file
+    with pytest.raises(PolicyFileError, match="not found: .*other.npz"):
+        load_policy(header.with_name("other.npz"))  # the file given, not its pair
+    arrays.rename(arrays.with_name("moved.npz"))
+    with pytest.raises(PolicyFileError, match="lacks its other half .*p.npz"):
+        load_policy(header)
+    arrays.with_name("moved.npz").rename(arrays)
+    data = json.loads(header.read_text())
+    header.write_text(json.dumps({k: v for k, v in data.items() if k != "weights_sha256"}))
+    with pytest.raises(PolicyFileError, match="no weights_sha256"):
+        load_policy(header)
+    header.write_text(json.dumps(dict(data, net_arch=[64])))
+    with pytest.raises(PolicyFileError, match=r"net_arch \[64\].*\[8\]"):
+        load_policy(header)
+
+
 def test_corrupt_header(policy_file):
     header, _ = policy_file
     header.write_text("{not json")

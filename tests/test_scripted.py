@@ -64,6 +64,8 @@ def test_batches_and_bad_shapes():
     assert actions.shape == (3, 2) and len(state) == 3
     with pytest.raises(ValueError, match="observations"):
         controller.predict(np.zeros(7))
+    with pytest.raises(ValueError, match="NaN"):
+        controller.predict(np.full(O.SIZE, np.nan))
 
 
 def test_dead_reckons_a_lost_group():
