@@ -7,7 +7,10 @@ passing a (partial, nested) dict as ``config=``; unknown keys are errors, never 
 from __future__ import annotations
 
 import copy
+import numbers
 from typing import Any
+
+import numpy as np
 
 from fjoin_env.formations import FORMATIONS
 
@@ -114,14 +117,15 @@ def merge_config(base: dict[str, Any], override: dict[str, Any] | None, path: st
 
 
 def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+    # numbers.Real takes numpy's scalars too (a seed drawn with rng.integers is an np.int64).
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
 def _check_type(default: Any, value: Any, where: str) -> None:
     """A value of the kind its default is: a number for a number, true/false for a flag, a
     list for a list (a string where a list is due is the mistake this catches)."""
     if isinstance(default, bool):
-        ok, kind = isinstance(value, bool), "true or false"
+        ok, kind = isinstance(value, (bool, np.bool_)), "true or false"
     elif _is_number(default):
         ok, kind = _is_number(value), "a number"
     elif isinstance(default, list):

@@ -236,6 +236,16 @@ def test_config_values_of_the_wrong_kind_name_their_key(config, message):
         JoinEnv(config=config)
 
 
+def test_numpy_numbers_are_numbers_in_a_config():
+    env = JoinEnv(
+        config={
+            "robot": {"max_speed": np.float32(0.5)},
+            "scene": {"clutter": [np.int64(0), np.int64(1)]},
+        }
+    )
+    assert env.config["robot"]["max_speed"] == 0.5
+
+
 def test_camera_keys_are_checked_without_an_ego_camera_too():
     with pytest.raises(KeyError, match="camera.fovx"):
         JoinEnv(observation="oracle", config={"camera": {"fovx": 1.0}})
