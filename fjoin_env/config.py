@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from fjoin_env.formations import FORMATIONS
+from fjoin_env.observation import N_PEOPLE
 
 OUTLIER_KINDS: tuple[str, ...] = ("alone", "near_group", "walker")
 
@@ -191,8 +192,6 @@ def validate_config(config: dict[str, Any]) -> dict[str, Any]:
 
 
 def _check_observation(observation: dict[str, Any]) -> None:
-    from fjoin_env.observation import N_PEOPLE
-
     # The vector's layout is fixed (fjoin_env.observation): the key says what it is.
     if observation["n_people"] != N_PEOPLE:
         raise ValueError(

@@ -197,11 +197,11 @@ def evaluate(
         raise ValueError(f"workers must be at least 1, got {workers}")
     jobs = [(k, FORMATIONS[k % len(FORMATIONS)], seed + k) for k in range(episodes)]
     done: dict[int, dict[str, Any]] = {}
+    runner = _EpisodeRunner(controller, policy, shield)  # a bad policy file fails here, first
     progress = tqdm(
         total=episodes, desc=f"evaluate {controller}", file=sys.stderr, disable=not show_progress
     )
     recorded_jobs, other_jobs = jobs[:record], jobs[record:]
-    runner = _EpisodeRunner(controller, policy, shield)
     for k, formation, episode_seed in recorded_jobs:
         done[k] = runner.run(formation, episode_seed, record=True)
         progress.update()
@@ -351,8 +351,6 @@ def run(args: argparse.Namespace) -> int:
     if args.policy is not None and args.controller != "ppo":
         raise SystemExit("--policy applies to --controller ppo only")
     shield = None if args.shield == "policy" else args.shield == "on"
-    if args.controller == "ppo":
-        make_controller("ppo", args.policy, shield)  # a bad policy file fails before any episode
     report, episodes, recorded = evaluate(
         args.controller,
         args.episodes,

@@ -200,14 +200,14 @@ class ShieldedActions(gym.Wrapper):
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
         self.last_observation = obs
+        self.max_speed = float(self.env.unwrapped.config["robot"]["max_speed"])
         return obs, info
 
     def step(self, action: Any):
         from controllers.safety import shield_action
 
-        max_speed = float(self.env.unwrapped.config["robot"]["max_speed"])
         obs, reward, terminated, truncated, info = self.env.step(
-            shield_action(self.last_observation, np.asarray(action), max_speed)
+            shield_action(self.last_observation, np.asarray(action), self.max_speed)
         )
         self.last_observation = obs
         return obs, reward, terminated, truncated, info
