@@ -101,7 +101,7 @@ def merge_config(base: dict[str, Any], override: dict[str, Any] | None, path: st
     if not override:
         return merged
     if not isinstance(override, dict):
-        raise TypeError(f"config{path} must be a dict, got {type(override).__name__}")
+        raise ValueError(f"config{path} must be a dict, got {type(override).__name__}")
     for key, value in override.items():
         where = f"{path}.{key}" if path else key
         if key not in merged:
@@ -110,7 +110,7 @@ def merge_config(base: dict[str, Any], override: dict[str, Any] | None, path: st
         if isinstance(merged[key], dict) and merged[key] and isinstance(value, dict):
             merged[key] = merge_config(merged[key], value, where)
         elif isinstance(merged[key], dict) and merged[key] and value is not None:
-            raise TypeError(f"config key {where!r} takes a dict, got {type(value).__name__}")
+            raise ValueError(f"config key {where!r} takes a dict, got {type(value).__name__}")
         else:
             _check_type(merged[key], value, where)
             merged[key] = copy.deepcopy(value)

@@ -113,11 +113,21 @@ def test_evaluate_reports_overall_and_per_formation(tmp_path, capsys):
     assert (tmp_path / "trajectories.png").exists() and (tmp_path / "episodes.gif").exists()
 
 
-def test_unknown_subcommands_and_options_are_rejected():
+def test_unknown_subcommands_and_options_are_rejected(capsys):
     with pytest.raises(SystemExit):
         build_parser().parse_args(["fly"])
     with pytest.raises(SystemExit):
         build_parser().parse_args(["evaluate", "--controller", "telepathy"])
+    capsys.readouterr()
+    # An option the subcommand does not have is reported with that subcommand's usage.
+    for argv, prog in (
+        (["demo", "--bogus"], "fjoin demo"),
+        (["train", "ppo", "-x"], "fjoin train ppo"),
+    ):
+        with pytest.raises(SystemExit):
+            main(argv)
+        err = capsys.readouterr().err
+        assert err.startswith(f"usage: {prog} ") and f"{prog}: error: unrecognized" in err
 
 
 def test_the_shield_is_a_ppo_option_only():

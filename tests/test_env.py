@@ -229,6 +229,7 @@ def test_unknown_config_keys_and_names_raise():
         ({"success": {"position_tolerance": -1.0}}, "success.position_tolerance must be >= 0"),
         ({"social": {"personal_space": -3.0}}, "social.personal_space must be >= 0"),
         ({"observation": {"n_people": 8}}, "n_people is fixed at 5"),
+        ({"robot": 0.5}, "'robot' takes a dict, got float"),
     ],
 )
 def test_config_values_of_the_wrong_kind_name_their_key(config, message):

@@ -464,6 +464,9 @@ def test_config_rejects_unknown_keys_and_bad_values(tmp_path):
     path.write_text(json.dumps({"ppo": {"n_step": 10}}))
     with pytest.raises(KeyError, match="ppo.n_step"):
         ppo_train.load_config(path)
+    path.write_text(json.dumps({"ppo": 10}))
+    with pytest.raises(ValueError, match="'ppo' takes a dict, got int"):
+        ppo_train.load_config(path)
     with pytest.raises(ValueError, match="observation"):
         ppo_train.check_config(tiny_config(observation="camera"))
     with pytest.raises(ValueError, match="frame_stack"):

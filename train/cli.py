@@ -58,12 +58,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add(sub: argparse._SubParsersAction, name: str, module: str, help_text: str) -> None:
     p = sub.add_parser(name, help=help_text, description=help_text)
-    p.set_defaults(_module=module)
+    p.set_defaults(_module=module, _parser=p)
     importlib.import_module(module).add_arguments(p)
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:
+        # Reported by the subcommand's own parser, so that its usage is the one printed.
+        getattr(args, "_parser", parser).error(f"unrecognized arguments: {' '.join(unknown)}")
     try:
         return int(importlib.import_module(args._module).run(args) or 0)
     except (ValueError, KeyError, OSError) as err:

@@ -95,7 +95,9 @@ def _merge(base: dict[str, Any], override: dict[str, Any], where: str) -> dict[s
             raise KeyError(f"unknown PPO config key {name!r}; known: {', '.join(sorted(out))}")
         elif isinstance(out[key], dict) and key != "_doc":
             if not isinstance(value, dict):
-                raise TypeError(f"PPO config key {name!r} takes a dict")
+                raise ValueError(
+                    f"PPO config key {name!r} takes a dict, got {type(value).__name__}"
+                )
             out[key] = _merge(out[key], value, name)
         else:
             out[key] = value
