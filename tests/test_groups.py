@@ -223,12 +223,14 @@ def test_protocol_averages_frames_then_takes_f1():
 
 
 # -- schema errors and the evaluator ------------------------------------------------------------
-def write_sequence(path: Path, frames: list[dict]) -> Path:
+def write_sequence(
+    path: Path, frames: list[dict], dataset: str = "Tiny", sequence: str = "Tiny"
+) -> Path:
     path.write_text(
         json.dumps(
             {
-                "dataset": "Tiny",
-                "sequence": "Tiny",
+                "dataset": dataset,
+                "sequence": sequence,
                 "units": "cm",
                 "fov": None,
                 "n_frames": len(frames),
@@ -294,6 +296,17 @@ def test_evaluator_on_a_small_file(tmp_path, capsys):
     assert tiny["n_frames"] == 2
     assert "tuned_on" in tiny and tiny["tuned_on"][0]["tuned_on"]
     assert main([str(path), "--param", "no_such=1"]) == 2
+
+
+def test_gcff_reference_only_on_the_frames_it_covers(tmp_path, capsys):
+    # Two frames named as CoffeeBreak's Seq1 are not the 119 frames GCFF's figures pool.
+    write_sequence(tmp_path / "seq1.json", [good_frame(0), good_frame(1)], "CoffeeBreak", "Seq1")
+    assert main([str(tmp_path), "--json"]) == 0
+    coffee = json.loads(capsys.readouterr().out)["datasets"]["CoffeeBreak"]
+    assert "gcff" not in coffee and "beats_gcff" not in coffee
+    assert "Seq1, Seq2 whole" in coffee["gcff_note"]
+    assert main([str(tmp_path)]) == 0
+    assert "--method gcff" in capsys.readouterr().out
 
 
 @pytest.mark.skipif(not (DATA / "Synth").is_dir(), reason="shared recorded data not present")

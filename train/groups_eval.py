@@ -80,6 +80,13 @@ GCFF_REFERENCE: dict[str, dict[str, float]] = {
     "CoffeeBreak": {"T2/3": 0.88, "T1": 0.63},
     "CocktailParty": {"T2/3": 0.85, "T1": 0.64},
 }
+# The frames those figures cover: a dataset's sequences and their frame counts. On fewer
+# frames (one CoffeeBreak sequence) the reference does not apply.
+GCFF_REFERENCE_FRAMES: dict[str, dict[str, int]] = {
+    "Synth": {"Synth": 100},
+    "CoffeeBreak": {"Seq1": 45, "Seq2": 74},
+    "CocktailParty": {"CocktailParty": 320},
+}
 METHODS: tuple[str, ...] = ("affinity", "votes", "gcff")
 PROTOCOLS: tuple[str, ...] = ("cv", "lodo", "default", "released")
 FOLDS: tuple[str, ...] = ("first", "second")
@@ -1017,8 +1024,16 @@ def report_dataset(
     out["tuned_on"] = folds
     out["ms_per_frame"] = total_ms / max(len(truths), 1)
     if name in GCFF_REFERENCE:
-        out["gcff"] = GCFF_REFERENCE[name]
-        out["beats_gcff"] = all(out[t]["f1"] > GCFF_REFERENCE[name][t] for t in THRESHOLDS)
+        covered = {r.sequence: len(r.frames) for r in recordings}
+        if covered == GCFF_REFERENCE_FRAMES[name]:
+            out["gcff"] = GCFF_REFERENCE[name]
+            out["beats_gcff"] = all(out[t]["f1"] > GCFF_REFERENCE[name][t] for t in THRESHOLDS)
+        else:
+            sequences = ", ".join(GCFF_REFERENCE_FRAMES[name])
+            out["gcff_note"] = (
+                f"GCFF's reference covers {name} {sequences} whole; on these frames compare "
+                "with --method gcff --protocol released"
+            )
     return out
 
 
@@ -1172,6 +1187,8 @@ def _table(report: dict[str, Any]) -> str:
             lines.append(
                 f"{'':<14} reported {', '.join(fold['reported'])} <- tuned on {tuned_text}"
             )
+        if "gcff_note" in res:
+            lines.append(f"{'':<14} {res['gcff_note']}")
         lines.append(f"{'':<14} detector {res['ms_per_frame']:.2f} ms per frame")
     return "\n".join(lines)
 
