@@ -12,8 +12,7 @@ keeps a *map* in the odometry frame (the env's ``odometry``: the robot's start p
   ``match_gate``) and blended in (``blend``); unmatched estimates start tracks. A track the
   camera looks at but no longer finds for ``forget_s`` is dropped (``member_forget_s`` for
   members of the target group, who stand still); out of view it is kept (the robot may be
-  turning or backing toward that person) for ``OUT_OF_VIEW_FORGET_S``, and a member of the
-  target group for as long as it stays out of view.
+  turning or backing toward that person) for ``OUT_OF_VIEW_FORGET_S``.
 * **Groups** come from the world-frame group detector run on all tracks, so members seen
   from earlier viewpoints still count, except people walking (a track that moved faster than
   ``WALKING_SPEED`` over its last ``SPEED_WINDOW_S``: a conversation stands still, and a
@@ -284,11 +283,7 @@ class PerceptionObservation(gym.Wrapper):
             # Only looking where someone was and not finding them says they left: someone
             # behind the robot is kept (it may be about to drive into them).
             limit = self.member_forget_s if t.member else self.forget_s
-            if t.missed > limit:
-                continue
-            # Members stand in their conversation: one out of view is still there however long
-            # the robot has been looking elsewhere (forgotten, it was driven into: seed 13004).
-            if not t.member and self.time_s - t.last_seen > OUT_OF_VIEW_FORGET_S:
+            if t.missed > limit or self.time_s - t.last_seen > OUT_OF_VIEW_FORGET_S:
                 continue
             # Two tracks closer than two people can stand are one person seen twice.
             twin = next(

@@ -155,21 +155,3 @@ def test_someone_walking_past_is_not_taken_into_the_group():
         env.target_center, env.target_members = None, set()
         group = env._target_group()
         assert group is not None and set(group["members"]) == expected, speed
-
-
-def test_a_member_out_of_view_is_kept_however_long():
-    from perception.wrapper import CONFIRM_SEEN, OUT_OF_VIEW_FORGET_S, Track
-
-    env = make({"scene": {"outliers": [0, 0], "clutter": [0, 0], "formations": ["L-shaped"]}})
-    env.reset(seed=0)
-    # Two people behind the robot (the odometry frame's -x), last seen long ago: a member of
-    # the group it is joining and a passer-by.
-    long_ago = env.time_s - OUT_OF_VIEW_FORGET_S - 1.0
-    member = Track(np.array([-3.0, 0.5]), 0.0, 0.9, long_ago, seen=CONFIRM_SEEN + 5)
-    member.member = True
-    stranger = Track(np.array([-3.0, -1.5]), 0.0, 0.9, long_ago, seen=CONFIRM_SEEN + 5)
-    env.tracks = [member, stranger]
-    env.step(np.zeros(2, dtype=np.float32))
-    kept = [t for t in env.tracks if np.hypot(*(t.xy - [-3.0, 0.5])) < 1e-9]
-    assert len(kept) == 1 and kept[0].member
-    assert not any(np.hypot(*(t.xy - [-3.0, -1.5])) < 1e-9 for t in env.tracks)
