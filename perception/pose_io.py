@@ -35,6 +35,7 @@ or repeated part names, missing fields, wrong types - raises :class:`PoseFileErr
 message names the file, the pose and the field, e.g.
 ``poses.json: pose 2: keypoints[5].score: 1.3 is outside [0, 1]``.
 The writers produce files these readers read back to the same numbers.
+:func:`read_keypoints` reads either format, telling them apart by their shape.
 """
 
 from __future__ import annotations
@@ -417,6 +418,41 @@ def read_coco(
         image_sizes=image_sizes,
         third=third,
         source=str(path),
+    )
+
+
+KEYPOINT_FORMATS = ("auto", "tfjs", "coco")
+
+
+def read_keypoints(
+    path: PathLike, image_size: tuple[int, int] | None = None, format: str = "auto"
+) -> tuple[str, dict[ImageId, Detections]]:
+    """Read a keypoint file of either format: ``(format, {image: Detections})``.
+
+    ``format="auto"`` tells them apart by their shape: COCO is a results list whose entries
+    have an ``image_id`` or a ground-truth dict with ``annotations``; anything else is read
+    as tfjs, one image, keyed by the file's name.
+    """
+    if format not in KEYPOINT_FORMATS:
+        raise ValueError(
+            f"unknown keypoint format {format!r}; known: {', '.join(KEYPOINT_FORMATS)}"
+        )
+    data = _load_json(path)
+    if format == "auto":
+        format = "coco" if _looks_like_coco(data) else "tfjs"
+    if format == "tfjs":
+        return format, {Path(path).name: parse_tfjs(data, image_size=image_size, source=str(path))}
+    return format, parse_coco(data, image_size=image_size, source=str(path))
+
+
+def _looks_like_coco(data: Any) -> bool:
+    if isinstance(data, dict):
+        return "annotations" in data
+    return (
+        isinstance(data, list)
+        and bool(data)
+        and isinstance(data[0], dict)
+        and "image_id" in data[0]
     )
 
 

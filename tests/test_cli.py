@@ -145,3 +145,63 @@ def test_ppo_controller_runs_shielded_as_its_file_says_unless_told():
     assert make_controller("ppo").shield is shipped.header.get("shield", False)
     assert make_controller("ppo", shield=False).shield is False
     assert make_controller("ppo", shield=True).shield is True
+
+
+def test_perceive_reads_a_pose_file_as_the_perceiver_does(tmp_path, capsys):
+    import numpy as np
+
+    from fjoin_env.env import JoinEnv
+    from perception.detector import KeypointDetector
+    from perception.ground import CameraMount
+    from perception.perceiver import Perceiver
+    from perception.pose_io import write_coco, write_tfjs
+    from train.perceive import describe_estimate
+
+    config = {"scene": {"outliers": [0, 0], "clutter": [0, 0], "formations": ["triangle"]}}
+    env = JoinEnv(observation="ego", config=config)
+    frame = env.reset(seed=1)[1]["ego_frame"]
+    detections = KeypointDetector().detect(frame, np.random.default_rng(0))
+    k = frame.intrinsics
+    camera = ["--intrinsics", *(str(v) for v in (k.fx, k.fy, k.cx, k.cy)), "--pitch-deg", "6"]
+    expected = describe_estimate(
+        Perceiver(k, CameraMount.from_camera_config(env.config["camera"])).from_detections(
+            detections
+        )
+    )
+    assert expected["target"] is not None and len(expected["people"]) == 3
+    write_tfjs(tmp_path / "poses.json", detections, flavour="movenet")
+    report = run_json(capsys, ["perceive", str(tmp_path / "poses.json"), *camera, "--json"])
+    assert report["format"] == "tfjs" and report["images"] == {"poses.json": expected}
+    write_coco(tmp_path / "coco.json", {7: detections, 8: detections})
+    argv = ["perceive", str(tmp_path / "coco.json"), *camera, "--image-id", "7", "--json"]
+    report = run_json(capsys, argv)
+    assert report["format"] == "coco" and report["images"] == {"7": expected}
+    assert main(["perceive", str(tmp_path / "poses.json"), *camera]) == 0
+    assert "* the group of interest" in capsys.readouterr().out
+    # With the aligned depth image, as an RGB-D camera gives it.
+    np.save(tmp_path / "depth.npy", frame.depth)
+    mount = CameraMount.from_camera_config(env.config["camera"])
+    with_depth = Perceiver(k, mount).from_detections(detections, frame.depth)
+    argv = [
+        "perceive",
+        str(tmp_path / "poses.json"),
+        *camera,
+        "--depth",
+        str(tmp_path / "depth.npy"),
+    ]
+    report = run_json(capsys, [*argv, "--json"])
+    assert report["images"]["poses.json"] == describe_estimate(with_depth)
+    assert {p["position_from"] for p in report["images"]["poses.json"]["people"]} == {"depth"}
+    np.save(tmp_path / "small.npy", frame.depth[:100])
+    assert main([*argv[:-1], str(tmp_path / "small.npy")]) == 2
+    assert "depth is (100, 640)" in capsys.readouterr().err
+    for bad, message in (
+        (["--target", "biggest"], "--target takes 'nearest' or X,Y"),
+        (["--image-id", "7"], "--image-id is for COCO files"),
+        (["--camera-height", "0"], "--camera-height must be > 0"),
+        (["--hfov-deg", "200"], "--hfov-deg must be between 0 and 180"),
+    ):
+        assert main(["perceive", str(tmp_path / "poses.json"), *bad]) == 2
+        assert message in capsys.readouterr().err
+    assert main(["perceive", str(tmp_path / "missing.json")]) == 2
+    assert "missing.json: cannot read" in capsys.readouterr().err

@@ -304,3 +304,21 @@ def test_coco_bad_visibility_flag(tmp_path: Path) -> None:
 def test_coco_missing_image_size(tmp_path: Path) -> None:
     with pytest.raises(PoseFileError, match="image_id 139.*image_size"):
         read_coco(DATA / "coco_results.json")
+
+
+def test_read_keypoints_tells_the_formats_apart(tmp_path):
+    from perception.pose_io import read_keypoints
+
+    kind, frames = read_keypoints(DATA / "movenet_multi.json", image_size=SIZE)
+    assert kind == "tfjs" and list(frames) == ["movenet_multi.json"]
+    direct = read_tfjs(DATA / "movenet_multi.json", SIZE).poses
+    got = frames["movenet_multi.json"].poses
+    assert len(got) == len(direct) == 2
+    assert all(np.array_equal(a.keypoints, b.keypoints) for a, b in zip(got, direct))
+    kind, frames = read_keypoints(DATA / "coco_results.json", image_size=SIZE)
+    assert kind == "coco" and set(frames) == set(read_coco(DATA / "coco_results.json", SIZE))
+    assert read_keypoints(DATA / "coco_ground_truth.json")[0] == "coco"
+    with pytest.raises(ValueError, match="unknown keypoint format 'yaml'"):
+        read_keypoints(DATA / "movenet_multi.json", format="yaml")
+    with pytest.raises(PoseFileError, match="expected 17 keypoints"):
+        read_keypoints(DATA / "coco_results.json", image_size=SIZE, format="tfjs")

@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("train.bench", "measure simulation, rendering and perception speed"),
     "groups-eval": ("train.groups_eval", "evaluate group detection on recorded groups"),
     "evaluate": ("train.evaluate", "run seeded joining episodes and report metrics"),
+    "perceive": ("train.perceive", "perceive the scene in a real pose estimator's keypoints"),
 }
 TRAIN_COMMANDS: dict[str, tuple[str, str]] = {
     "perception": ("train.perception_train", "generate data, train and evaluate perception"),

@@ -1,0 +1,219 @@
+"""``fjoin perceive``: a real pose estimator's keypoints in, the scene estimate out.
+
+For a robot builder with a camera and PoseNet, MoveNet or any COCO-keypoint model: save
+what the model returns for one image as JSON (``perception.pose_io`` lists the formats) and
+
+    fjoin perceive poses.json --image-size 640 480 --hfov-deg 69 --camera-height 1.2
+
+prints what the Perceiver makes of it, in the robot frame (x forward, y left, metres): each
+person's ground position, facing and confidence, every group found with its formation,
+viewing angle, o-space centre and joining spots, and the group of interest. The camera is a
+pinhole with its principal point at the image centre and square pixels unless
+``--intrinsics FX FY CX CY`` says otherwise; ``--depth FILE.npy`` adds an aligned depth image
+(metres, 0 where there is no return), as an RGB-D camera gives. A COCO file with several
+images gives one estimate per image (``--image-id`` picks one). The formation and viewing
+angle come from the paper's SVMs on images of the size they were trained on (640 x 480), from
+the estimated geometry otherwise (``methods`` in the JSON says which).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("path", metavar="FILE", help="keypoint JSON (tfjs multi-pose or COCO)")
+    parser.add_argument(
+        "--format", choices=("auto", "tfjs", "coco"), default="auto", help="(default auto)"
+    )
+    parser.add_argument(
+        "--image-size",
+        type=int,
+        nargs=2,
+        metavar=("W", "H"),
+        help="[px] the image's size, when the file does not give it",
+    )
+    parser.add_argument(
+        "--hfov-deg",
+        type=float,
+        default=69.0,
+        help="[deg] horizontal field of view (default 69, the simulated RealSense's)",
+    )
+    parser.add_argument(
+        "--intrinsics",
+        type=float,
+        nargs=4,
+        metavar=("FX", "FY", "CX", "CY"),
+        help="[px] pinhole intrinsics instead of --hfov-deg",
+    )
+    parser.add_argument(
+        "--camera-height", type=float, default=1.2, help="[m] above the floor (default 1.2)"
+    )
+    parser.add_argument(
+        "--camera-forward",
+        type=float,
+        default=0.0,
+        help="[m] ahead of the robot's centre (default 0)",
+    )
+    parser.add_argument(
+        "--pitch-deg", type=float, default=0.0, help="[deg] downward tilt (default 0)"
+    )
+    parser.add_argument("--depth", metavar="FILE.npy", help="aligned depth image [m], H x W")
+    parser.add_argument("--image-id", help="the COCO image to read (default: every one)")
+    parser.add_argument(
+        "--target",
+        default="nearest",
+        help="group of interest: 'nearest' (default) or X,Y [m] in the robot frame",
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def run(args: argparse.Namespace) -> int:
+    from perception import pose_io
+    from perception.ground import CameraMount
+    from perception.perceiver import Perceiver
+
+    path = Path(args.path)
+    size = tuple(args.image_size) if args.image_size else None
+    if size is not None and min(size) < 1:
+        raise ValueError(f"--image-size must be positive, got {size[0]} x {size[1]}")
+    if not args.camera_height > 0:
+        raise ValueError(f"--camera-height must be > 0, got {args.camera_height}")
+    target = _parse_target(args.target)
+    kind, frames = pose_io.read_keypoints(path, image_size=size, format=args.format)
+    if args.image_id is not None:
+        if kind != "coco":
+            raise ValueError("--image-id is for COCO files; a tfjs file holds one image")
+        frames = {k: v for k, v in frames.items() if str(k) == args.image_id}
+        if not frames:
+            raise ValueError(f"{path}: no image {args.image_id!r} with poses in it")
+    if not frames:
+        raise ValueError(f"{path}: no image with poses in it")
+    depth = _load_depth(args.depth) if args.depth else None
+    if depth is not None and len(frames) > 1:
+        raise ValueError("--depth is one image: pick the image it belongs to with --image-id")
+    mount = CameraMount(args.camera_height, args.camera_forward, math.radians(args.pitch_deg))
+    perceivers: dict[tuple[int, int], Perceiver] = {}
+    report = {}
+    for image, detections in frames.items():
+        w, h = detections.image_size
+        if (w, h) not in perceivers:
+            perceivers[(w, h)] = Perceiver(_intrinsics(args, w, h), mount, target=target)
+        estimate = perceivers[(w, h)].from_detections(detections, depth)
+        report[str(image)] = describe_estimate(estimate)
+    if args.json:
+        print(json.dumps({"source": str(path), "format": kind, "images": report}))
+    else:
+        for image, described in report.items():
+            print(format_estimate(image, described))
+    return 0
+
+
+def _parse_target(text: str) -> str | tuple[float, float]:
+    if text == "nearest":
+        return text
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--target takes 'nearest' or X,Y in metres, got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"--target must be finite, got {text!r}")
+    return (x, y)
+
+
+def _intrinsics(args: argparse.Namespace, width: int, height: int) -> Any:
+    from fjoin_env.frames import CameraIntrinsics
+
+    if args.intrinsics is not None:
+        fx, fy, cx, cy = args.intrinsics
+        if not (fx > 0 and fy > 0):
+            raise ValueError(f"--intrinsics: FX and FY must be > 0, got {fx}, {fy}")
+        return CameraIntrinsics(fx, fy, cx, cy, width, height)
+    if not 0.0 < args.hfov_deg < 180.0:
+        raise ValueError(f"--hfov-deg must be between 0 and 180, got {args.hfov_deg}")
+    fx = (width / 2.0) / math.tan(math.radians(args.hfov_deg) / 2.0)
+    return CameraIntrinsics(fx, fx, width / 2.0, height / 2.0, width, height)
+
+
+def _load_depth(path: str) -> np.ndarray:
+    try:
+        depth = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as err:
+        raise ValueError(f"--depth {path}: not a numpy .npy array ({err})") from None
+    if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.number):
+        raise ValueError(f"--depth {path}: expected an H x W array of metres, got {depth.shape}")
+    return depth.astype(np.float32)
+
+
+def describe_estimate(estimate: Any) -> dict[str, Any]:
+    """A :class:`~perception.perceiver.SceneEstimate` as plain JSON-ready values."""
+
+    def r(v: float, digits: int = 3) -> float:
+        return round(float(v), digits)
+
+    people = [
+        {
+            "x": r(p.position[0]),
+            "y": r(p.position[1]),
+            "yaw_deg": r(math.degrees(p.yaw), 1),
+            "confidence": r(p.confidence),
+            "position_from": p.source,
+        }
+        for p in estimate.people
+    ]
+    groups = [
+        {
+            "members": [int(m) for m in g.members],
+            "formation": g.formation,
+            "formation_confidence": r(g.formation_confidence),
+            "view_angle_deg": r(g.view_angle, 1),
+            "view_bin_deg": int(g.view_bin),
+            "center": [r(v) for v in g.center],
+            "radius": r(g.radius),
+            "spots": [
+                {"x": r(s[0]), "y": r(s[1]), "heading_deg": r(math.degrees(s[2]), 1)}
+                for s in g.spots
+            ],
+            "confidence": r(g.confidence),
+            "methods": dict(g.methods),
+        }
+        for g in estimate.groups
+    ]
+    return {
+        "people": people,
+        "groups": groups,
+        "outliers": [int(i) for i in estimate.outliers],
+        "target": estimate.target,
+    }
+
+
+def format_estimate(image: str, described: dict[str, Any]) -> str:
+    """The human-readable table of one image's estimate."""
+    lines = [f"{image}: {len(described['people'])} people, {len(described['groups'])} groups"]
+    if described["people"]:
+        lines.append("  person   x [m]   y [m]  facing [deg]  confidence  position from")
+    for i, p in enumerate(described["people"]):
+        lines.append(
+            f"  {i:>6} {p['x']:>7.2f} {p['y']:>7.2f} {p['yaw_deg']:>13.0f} {p['confidence']:>11.2f}"
+            f"  {p['position_from']}"
+        )
+    for k, g in enumerate(described["groups"]):
+        mark = "*" if k == described["target"] else " "
+        spots = "; ".join(f"({s['x']:.2f}, {s['y']:.2f})" for s in g["spots"])
+        lines.append(
+            f" {mark}group {k}: members {g['members']}, {g['formation']} "
+            f"(confidence {g['formation_confidence']:.2f}), "
+            f"viewed from {g['view_bin_deg']:+d} deg, "
+            f"centre ({g['center'][0]:.2f}, {g['center'][1]:.2f}), joining spots {spots}"
+        )
+    if described["target"] is not None:
+        lines.append("  * the group of interest")
+    if described["outliers"]:
+        lines.append(f"  outliers: {described['outliers']}")
+    return "\n".join(lines)
