@@ -123,6 +123,8 @@ def _load_json(path: PathLike) -> Any:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise PoseFileError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise PoseFileError(f"{path}: not UTF-8 text (JSON is): {exc.reason}") from exc
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
@@ -170,7 +172,30 @@ def parse_tfjs(
         "{'poses': [...], 'image_size': [width, height]}",
     )
     poses = [_tfjs_pose(pose, where.at(f"pose {i}")) for i, pose in enumerate(data)]
+    for i, pose in enumerate(poses):
+        _check_in_image(pose, size, where.at(f"pose {i}"))
     return Detections(poses=poses, image_size=size, meta={"source": source})
+
+
+# [-] how far outside the image (a share of its size) a scored keypoint may lie: estimators
+# keep them inside; one far outside means the image size given is not the image's.
+OUTSIDE_TOLERANCE = 0.1
+
+
+def _check_in_image(pose: Pose, size: tuple[int, int], where: _Where) -> None:
+    width, height = size
+    k = pose.keypoints
+    scored = k[:, 2] > 0.0
+    off_x = np.maximum(-k[:, 0], k[:, 0] - width) > OUTSIDE_TOLERANCE * width
+    off_y = np.maximum(-k[:, 1], k[:, 1] - height) > OUTSIDE_TOLERANCE * height
+    outside = np.flatnonzero(scored & (off_x | off_y))
+    if outside.size:
+        j = int(outside[0])
+        raise where.error(
+            f"keypoints ({COCO_KEYPOINTS[j]})",
+            f"({k[j, 0]:g}, {k[j, 1]:g}) lies outside the {width} x {height} image "
+            f"({outside.size} keypoints do): is the image size right?",
+        )
 
 
 def _tfjs_pose(pose: Any, where: _Where) -> Pose:
@@ -384,15 +409,18 @@ def parse_coco(
 
     out: dict[ImageId, Detections] = {}
     for image_id in sorted(by_image, key=lambda k: (isinstance(k, str), k)):
-        size = sizes.get(image_id)
-        if size is None and image_sizes is not None and image_id in image_sizes:
-            size = tuple(image_sizes[image_id])  # type: ignore[assignment]
+        given = image_size
+        if image_sizes is not None and image_id in image_sizes:
+            given = tuple(image_sizes[image_id])  # type: ignore[assignment]
+        image_where = where.at(f"image_id {image_id}")
         size = _resolve_size(
-            None,
-            size if size is not None else image_size,
-            where.at(f"image_id {image_id}"),
+            sizes.get(image_id),
+            given,
+            image_where,
             "pass image_size=(width, height) or image_sizes={image_id: (width, height)}",
         )
+        for i, pose in enumerate(by_image[image_id]):
+            _check_in_image(pose, size, where.at(f"image_id {image_id}, pose {i}"))
         out[image_id] = Detections(
             poses=by_image[image_id], image_size=size, meta={"source": source, "image_id": image_id}
         )

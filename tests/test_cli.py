@@ -192,16 +192,52 @@ def test_perceive_reads_a_pose_file_as_the_perceiver_does(tmp_path, capsys):
     report = run_json(capsys, [*argv, "--json"])
     assert report["images"]["poses.json"] == describe_estimate(with_depth)
     assert {p["position_from"] for p in report["images"]["poses.json"]["people"]} == {"depth"}
+    # A RealSense's millimetres, with their scale, give the same people.
+    millimetres = np.round(frame.depth.astype(np.float64) * 1000).astype(np.uint16)
+    np.save(tmp_path / "mm.npy", millimetres)
+    argv_mm = [*argv[:-1], str(tmp_path / "mm.npy"), "--depth-scale", "0.001", "--json"]
+    people_mm = run_json(capsys, argv_mm)["images"]["poses.json"]["people"]
+    people = report["images"]["poses.json"]["people"]
+    xy_mm = np.array([(p["x"], p["y"]) for p in people_mm])
+    np.testing.assert_allclose(xy_mm, [(p["x"], p["y"]) for p in people], atol=0.01)
     np.save(tmp_path / "small.npy", frame.depth[:100])
-    assert main([*argv[:-1], str(tmp_path / "small.npy")]) == 2
-    assert "depth is (100, 640)" in capsys.readouterr().err
+    np.savez(tmp_path / "depth.npz", depth=frame.depth)
+    np.save(tmp_path / "complex.npy", frame.depth.astype(np.complex64))
+    np.save(tmp_path / "negative.npy", -frame.depth)
+    for depth_args, message in (
+        ([str(tmp_path / "small.npy")], "(100, 640) but the poses' image is 480 x 640"),
+        ([str(tmp_path / "mm.npy")], "integer depth (uint16) needs --depth-scale"),
+        ([str(tmp_path / "depth.npz")], "an .npz archive"),
+        ([str(tmp_path / "complex.npy")], "expected numbers, got dtype complex64"),
+        ([str(tmp_path / "negative.npy")], "negative or infinite depth"),
+        ([str(tmp_path / "mm.npy"), "--depth-scale", "-1"], "--depth-scale must be > 0"),
+    ):
+        assert main([*argv[:-1], *depth_args]) == 2
+        assert message in capsys.readouterr().err, depth_args
     for bad, message in (
         (["--target", "biggest"], "--target takes 'nearest' or X,Y"),
         (["--image-id", "7"], "--image-id is for COCO files"),
-        (["--camera-height", "0"], "--camera-height must be > 0"),
+        (["--camera-height", "0"], "--camera-height must be a height > 0 m"),
         (["--hfov-deg", "200"], "--hfov-deg must be between 0 and 180"),
+        (["--camera-height", "inf"], "--camera-height must be a height > 0 m"),
+        (["--pitch-deg", "nan"], "--pitch-deg must be between -90 and 90"),
+        (["--camera-forward", "nan"], "--camera-forward must be finite"),
+        (["--intrinsics", "466", "466", "nan", "240"], "all finite"),
+        (["--intrinsics", "466", "466", "-5000", "240"], "principal point (-5000, 240) lies"),
+        (["--image-size", "320", "240"], "file says (640, 480) but image_size=(320, 240)"),
+        (["--depth-scale", "0.001"], "--depth-scale is for --depth"),
     ):
         assert main(["perceive", str(tmp_path / "poses.json"), *bad]) == 2
         assert message in capsys.readouterr().err
     assert main(["perceive", str(tmp_path / "missing.json")]) == 2
     assert "missing.json: cannot read" in capsys.readouterr().err
+    (tmp_path / "binary.json").write_bytes(b"\xff\xfe[]")
+    assert main(["perceive", str(tmp_path / "binary.json")]) == 2
+    assert "binary.json: not UTF-8 text" in capsys.readouterr().err
+    bare = tmp_path / "bare.json"
+    write_tfjs(bare, detections, wrap=False)
+    assert main(["perceive", str(bare)]) == 2
+    assert "the image size is unknown: give --image-size W H" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # one camera model or the other
+        main(["perceive", str(bare), "--hfov-deg", "60", "--intrinsics", "1", "1", "1", "1"])
+    assert "not allowed with argument" in capsys.readouterr().err

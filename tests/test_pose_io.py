@@ -14,6 +14,7 @@ from perception.keypoints import KEYPOINT_INDEX, Detections, Pose
 from perception.pose_io import (
     VISIBILITY_SCORES,
     PoseFileError,
+    parse_coco,
     parse_tfjs,
     read_coco,
     read_tfjs,
@@ -75,8 +76,24 @@ def test_movenet_file_keeps_tracker_ids_and_ignores_boxes() -> None:
 def test_wrapper_carries_the_image_size() -> None:
     raw = {"poses": load("posenet_multi.json"), "image_size": [1280, 720]}
     assert parse_tfjs(raw).image_size == (1280, 720)
-    raw2 = {"poses": load("posenet_multi.json"), "width": 320, "height": 240}
-    assert parse_tfjs(raw2).image_size == (320, 240)
+    raw2 = {"poses": load("posenet_multi.json"), "width": 800, "height": 600}
+    assert parse_tfjs(raw2).image_size == (800, 600)
+    # Keypoints far outside the image say the size is not the image's (a 640 x 480 file).
+    too_small = {"poses": load("posenet_multi.json"), "width": 320, "height": 240}
+    with pytest.raises(
+        PoseFileError, match=r"pose 0: keypoints \(.*\): .* lies outside the 320 x 240"
+    ):
+        parse_tfjs(too_small)
+    with pytest.raises(PoseFileError, match="image_id 139, pose 0: .* outside the 320 x 240"):
+        read_coco(DATA / "coco_results.json", image_size=(320, 240))
+    far = load("posenet_multi.json")
+    far[1]["keypoints"][0]["position"]["x"] = 1e300
+    with pytest.raises(PoseFileError, match="pose 1: keypoints \\(nose\\): \\(1e\\+300"):
+        parse_tfjs(far, image_size=SIZE)
+    # A file's own image size wins over none given, and disagrees with a different one.
+    truth = load("coco_ground_truth.json")
+    with pytest.raises(PoseFileError, match="file says .* but image_size=\\(800, 600\\)"):
+        parse_coco(truth, image_size=(800, 600))
     assert len(parse_tfjs({"poses": []}, image_size=SIZE)) == 0
 
 

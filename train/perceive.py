@@ -3,14 +3,15 @@
 For a robot builder with a camera and PoseNet, MoveNet or any COCO-keypoint model: save
 what the model returns for one image as JSON (``perception.pose_io`` lists the formats) and
 
-    fjoin perceive poses.json --image-size 640 480 --hfov-deg 69 --camera-height 1.2
+    fjoin perceive poses.json --image-size 640 480 --hfov-deg 69 --camera-height 1.2 --pitch-deg 6
 
 prints what the Perceiver makes of it, in the robot frame (x forward, y left, metres): each
 person's ground position, facing and confidence, every group found with its formation,
 viewing angle, o-space centre and joining spots, and the group of interest. The camera is a
 pinhole with its principal point at the image centre and square pixels unless
-``--intrinsics FX FY CX CY`` says otherwise; ``--depth FILE.npy`` adds an aligned depth image
-(metres, 0 where there is no return), as an RGB-D camera gives. A COCO file with several
+``--intrinsics FX FY CX CY`` says otherwise; the defaults are the simulated camera's. ``--depth
+FILE.npy`` adds an aligned depth image as an RGB-D camera gives it (metres, or sensor units
+with ``--depth-scale``; 0 or NaN where there is no return). A COCO file with several
 images gives one estimate per image (``--image-id`` picks one). The formation and viewing
 angle come from the paper's SVMs on images of the size they were trained on (640 x 480), from
 the estimated geometry otherwise (``methods`` in the JSON says which).
@@ -37,15 +38,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         nargs=2,
         metavar=("W", "H"),
-        help="[px] the image's size, when the file does not give it",
+        help="[px] the image's size; needed unless the file gives it (a bare tfjs list or "
+        "COCO results list does not)",
     )
-    parser.add_argument(
+    lens = parser.add_mutually_exclusive_group()
+    lens.add_argument(
         "--hfov-deg",
         type=float,
         default=69.0,
-        help="[deg] horizontal field of view (default 69, the simulated RealSense's)",
+        help="[deg] horizontal field of view, square pixels, principal point at the image "
+        "centre (default 69)",
     )
-    parser.add_argument(
+    lens.add_argument(
         "--intrinsics",
         type=float,
         nargs=4,
@@ -62,14 +66,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="[m] ahead of the robot's centre (default 0)",
     )
     parser.add_argument(
-        "--pitch-deg", type=float, default=0.0, help="[deg] downward tilt (default 0)"
+        "--pitch-deg",
+        type=float,
+        default=6.0,
+        help="[deg] downward tilt (default 6; the defaults are the simulated camera's)",
     )
-    parser.add_argument("--depth", metavar="FILE.npy", help="aligned depth image [m], H x W")
+    parser.add_argument(
+        "--depth",
+        metavar="FILE.npy",
+        help="aligned depth image, H x W: metres, or sensor units with --depth-scale; "
+        "0 or NaN where there is no return",
+    )
+    parser.add_argument(
+        "--depth-scale",
+        type=float,
+        metavar="M",
+        help="metres per depth unit (0.001 for a RealSense's millimetres); needed for "
+        "integer depth",
+    )
     parser.add_argument("--image-id", help="the COCO image to read (default: every one)")
     parser.add_argument(
         "--target",
         default="nearest",
-        help="group of interest: 'nearest' (default) or X,Y [m] in the robot frame",
+        help="group of interest: 'nearest' (default) or X,Y [m] in the robot frame "
+        "(x forward, y left; write --target=-3,0 for a negative x)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
@@ -83,10 +103,16 @@ def run(args: argparse.Namespace) -> int:
     size = tuple(args.image_size) if args.image_size else None
     if size is not None and min(size) < 1:
         raise ValueError(f"--image-size must be positive, got {size[0]} x {size[1]}")
-    if not args.camera_height > 0:
-        raise ValueError(f"--camera-height must be > 0, got {args.camera_height}")
+    mount = _mount(args, CameraMount)
     target = _parse_target(args.target)
-    kind, frames = pose_io.read_keypoints(path, image_size=size, format=args.format)
+    try:
+        kind, frames = pose_io.read_keypoints(path, image_size=size, format=args.format)
+    except pose_io.PoseFileError as err:
+        message = str(err)
+        if "the image size is unknown" in message:
+            head = message.split(": the image size is unknown")[0]
+            message = f"{head}: the image size is unknown: give --image-size W H"
+        raise pose_io.PoseFileError(message) from None
     if args.image_id is not None:
         if kind != "coco":
             raise ValueError("--image-id is for COCO files; a tfjs file holds one image")
@@ -94,11 +120,16 @@ def run(args: argparse.Namespace) -> int:
         if not frames:
             raise ValueError(f"{path}: no image {args.image_id!r} with poses in it")
     if not frames:
-        raise ValueError(f"{path}: no image with poses in it")
-    depth = _load_depth(args.depth) if args.depth else None
-    if depth is not None and len(frames) > 1:
-        raise ValueError("--depth is one image: pick the image it belongs to with --image-id")
-    mount = CameraMount(args.camera_height, args.camera_forward, math.radians(args.pitch_deg))
+        raise ValueError(
+            f"{path}: no poses in it (a COCO results list names its images by their poses)"
+        )
+    depth = None
+    if args.depth:
+        if len(frames) > 1:
+            raise ValueError("--depth is one image: pick the image it belongs to with --image-id")
+        depth = _load_depth(args.depth, args.depth_scale, next(iter(frames.values())).image_size)
+    elif args.depth_scale is not None:
+        raise ValueError("--depth-scale is for --depth")
     perceivers: dict[tuple[int, int], Perceiver] = {}
     report = {}
     for image, detections in frames.items():
@@ -113,6 +144,16 @@ def run(args: argparse.Namespace) -> int:
         for image, described in report.items():
             print(format_estimate(image, described))
     return 0
+
+
+def _mount(args: argparse.Namespace, mount_type: Any) -> Any:
+    if not (math.isfinite(args.camera_height) and args.camera_height > 0):
+        raise ValueError(f"--camera-height must be a height > 0 m, got {args.camera_height}")
+    if not math.isfinite(args.camera_forward):
+        raise ValueError(f"--camera-forward must be finite, got {args.camera_forward}")
+    if not (math.isfinite(args.pitch_deg) and -90.0 < args.pitch_deg < 90.0):
+        raise ValueError(f"--pitch-deg must be between -90 and 90, got {args.pitch_deg}")
+    return mount_type(args.camera_height, args.camera_forward, math.radians(args.pitch_deg))
 
 
 def _parse_target(text: str) -> str | tuple[float, float]:
@@ -132,23 +173,47 @@ def _intrinsics(args: argparse.Namespace, width: int, height: int) -> Any:
 
     if args.intrinsics is not None:
         fx, fy, cx, cy = args.intrinsics
-        if not (fx > 0 and fy > 0):
-            raise ValueError(f"--intrinsics: FX and FY must be > 0, got {fx}, {fy}")
+        if not all(math.isfinite(v) for v in args.intrinsics) or not (fx > 0 and fy > 0):
+            raise ValueError(f"--intrinsics: FX and FY must be > 0 and all finite, got {fx, fy}")
+        if not (0.0 <= cx <= width and 0.0 <= cy <= height):
+            raise ValueError(
+                f"--intrinsics: the principal point ({cx:g}, {cy:g}) lies outside the "
+                f"{width} x {height} image"
+            )
         return CameraIntrinsics(fx, fy, cx, cy, width, height)
-    if not 0.0 < args.hfov_deg < 180.0:
+    if not (math.isfinite(args.hfov_deg) and 0.0 < args.hfov_deg < 180.0):
         raise ValueError(f"--hfov-deg must be between 0 and 180, got {args.hfov_deg}")
     fx = (width / 2.0) / math.tan(math.radians(args.hfov_deg) / 2.0)
     return CameraIntrinsics(fx, fx, width / 2.0, height / 2.0, width, height)
 
 
-def _load_depth(path: str) -> np.ndarray:
+def _load_depth(path: str, scale: float | None, image_size: tuple[int, int]) -> np.ndarray:
+    """The depth image in metres, 0 where there is no return."""
     try:
         depth = np.load(path, allow_pickle=False)
     except (OSError, ValueError) as err:
-        raise ValueError(f"--depth {path}: not a numpy .npy array ({err})") from None
-    if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.number):
-        raise ValueError(f"--depth {path}: expected an H x W array of metres, got {depth.shape}")
-    return depth.astype(np.float32)
+        raise ValueError(f"--depth {path}: not readable as a numpy .npy array ({err})") from None
+    if not isinstance(depth, np.ndarray):
+        raise ValueError(f"--depth {path}: an .npz archive; save the one image with np.save")
+    width, height = image_size
+    if depth.shape != (height, width):
+        raise ValueError(
+            f"--depth {path}: {depth.shape} but the poses' image is {height} x {width} (H x W)"
+        )
+    if scale is not None and not (math.isfinite(scale) and scale > 0):
+        raise ValueError(f"--depth-scale must be > 0, got {scale}")
+    if np.issubdtype(depth.dtype, np.integer) and not np.issubdtype(depth.dtype, np.bool_):
+        if scale is None:
+            raise ValueError(
+                f"--depth {path}: integer depth ({depth.dtype}) needs --depth-scale, the metres "
+                "per unit (0.001 for millimetres)"
+            )
+    elif not np.issubdtype(depth.dtype, np.floating):
+        raise ValueError(f"--depth {path}: expected numbers, got dtype {depth.dtype}")
+    metres = depth.astype(np.float64) * (1.0 if scale is None else scale)
+    if (metres < 0).any() or np.isinf(metres).any():
+        raise ValueError(f"--depth {path}: negative or infinite depth; 0 marks no return")
+    return np.nan_to_num(metres, nan=0.0).astype(np.float32)
 
 
 def describe_estimate(estimate: Any) -> dict[str, Any]:
@@ -194,26 +259,34 @@ def describe_estimate(estimate: Any) -> dict[str, Any]:
 
 
 def format_estimate(image: str, described: dict[str, Any]) -> str:
-    """The human-readable table of one image's estimate."""
-    lines = [f"{image}: {len(described['people'])} people, {len(described['groups'])} groups"]
-    if described["people"]:
+    """The human-readable table of one image's estimate (robot frame: x forward, y left)."""
+    people, groups = described["people"], described["groups"]
+    lines = [f"{image}: {_count(len(people), 'person', 'people')}, {_count(len(groups), 'group')}"]
+    if people:
         lines.append("  person   x [m]   y [m]  facing [deg]  confidence  position from")
-    for i, p in enumerate(described["people"]):
+    for i, p in enumerate(people):
         lines.append(
             f"  {i:>6} {p['x']:>7.2f} {p['y']:>7.2f} {p['yaw_deg']:>13.0f} {p['confidence']:>11.2f}"
             f"  {p['position_from']}"
         )
-    for k, g in enumerate(described["groups"]):
+    for k, g in enumerate(groups):
         mark = "*" if k == described["target"] else " "
-        spots = "; ".join(f"({s['x']:.2f}, {s['y']:.2f})" for s in g["spots"])
+        spots = "; ".join(
+            f"({s['x']:.2f}, {s['y']:.2f}) facing {s['heading_deg']:.0f} deg" for s in g["spots"]
+        )
         lines.append(
             f" {mark}group {k}: members {g['members']}, {g['formation']} "
-            f"(confidence {g['formation_confidence']:.2f}), "
-            f"viewed from {g['view_bin_deg']:+d} deg, "
-            f"centre ({g['center'][0]:.2f}, {g['center'][1]:.2f}), joining spots {spots}"
+            f"(formation confidence {g['formation_confidence']:.2f}), viewed from "
+            f"{g['view_angle_deg']:+.0f} deg (bin {g['view_bin_deg']:+d}), o-space centre "
+            f"({g['center'][0]:.2f}, {g['center'][1]:.2f}), joining {spots}"
         )
     if described["target"] is not None:
         lines.append("  * the group of interest")
     if described["outliers"]:
         lines.append(f"  outliers: {described['outliers']}")
+    lines.append("  (robot frame: x forward, y left, metres; facings from +x, counter-clockwise)")
     return "\n".join(lines)
+
+
+def _count(n: int, one: str, many: str | None = None) -> str:
+    return f"{n} {one if n == 1 else (many or one + 's')}"
