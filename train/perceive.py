@@ -96,14 +96,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from perception import pose_io
-    from perception.ground import CameraMount
     from perception.perceiver import Perceiver
 
     path = Path(args.path)
     size = tuple(args.image_size) if args.image_size else None
     if size is not None and min(size) < 1:
         raise ValueError(f"--image-size must be positive, got {size[0]} x {size[1]}")
-    mount = _mount(args, CameraMount)
+    mount = _mount(args)
     target = _parse_target(args.target)
     try:
         kind, frames = pose_io.read_keypoints(path, image_size=size, format=args.format)
@@ -146,14 +145,16 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _mount(args: argparse.Namespace, mount_type: Any) -> Any:
+def _mount(args: argparse.Namespace) -> Any:
+    from perception.ground import CameraMount
+
     if not (math.isfinite(args.camera_height) and args.camera_height > 0):
         raise ValueError(f"--camera-height must be a height > 0 m, got {args.camera_height}")
     if not math.isfinite(args.camera_forward):
         raise ValueError(f"--camera-forward must be finite, got {args.camera_forward}")
     if not (math.isfinite(args.pitch_deg) and -90.0 < args.pitch_deg < 90.0):
         raise ValueError(f"--pitch-deg must be between -90 and 90, got {args.pitch_deg}")
-    return mount_type(args.camera_height, args.camera_forward, math.radians(args.pitch_deg))
+    return CameraMount(args.camera_height, args.camera_forward, math.radians(args.pitch_deg))
 
 
 def _parse_target(text: str) -> str | tuple[float, float]:
