@@ -76,7 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--workers",
-        type=int,
+        type=positive_int,
         default=1,
         help="processes running episodes side by side (same episodes, same figures; default 1)",
     )
@@ -339,13 +339,9 @@ def _gif_frame(frame: np.ndarray) -> np.ndarray:
 def run(args: argparse.Namespace) -> int:
     import imageio.v3 as iio
 
-    if args.episodes < 1:
-        raise SystemExit("--episodes must be at least 1")
     if args.gif_episodes < 0:
         raise SystemExit("--gif-episodes must be 0 (no GIF) or more")
     record = args.gif_episodes
-    if args.workers < 1:
-        raise SystemExit("--workers must be at least 1")
     if args.shield != "policy" and args.controller != "ppo":
         raise SystemExit("--shield applies to --controller ppo only")
     if args.policy is not None and args.controller != "ppo":

@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from train.cli import positive_int
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("path", metavar="FILE", help="keypoint JSON (tfjs multi-pose or COCO)")
@@ -35,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--image-size",
-        type=int,
+        type=positive_int,
         nargs=2,
         metavar=("W", "H"),
         help="[px] the image's size; needed unless the file gives it (a bare tfjs list or "
@@ -100,8 +102,6 @@ def run(args: argparse.Namespace) -> int:
 
     path = Path(args.path)
     size = tuple(args.image_size) if args.image_size else None
-    if size is not None and min(size) < 1:
-        raise ValueError(f"--image-size must be positive, got {size[0]} x {size[1]}")
     mount = _mount(args)
     target = _parse_target(args.target)
     try:
