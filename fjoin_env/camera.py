@@ -49,7 +49,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import repeat
 from operator import itemgetter
-from typing import Any
+from typing import Any, cast, overload
 
 import cv2
 import numpy as np
@@ -207,6 +207,10 @@ class Lighting:
             [ce * math.cos(self.azimuth), ce * math.sin(self.azimuth), math.sin(self.elevation)]
         )
 
+    @overload
+    def shade(self, cos_to_light: float) -> float: ...
+    @overload
+    def shade(self, cos_to_light: np.ndarray) -> np.ndarray: ...
     def shade(self, cos_to_light: np.ndarray | float) -> np.ndarray | float:
         """Brightness of a surface whose normal makes this cosine with the light."""
         if isinstance(cos_to_light, float):
@@ -741,7 +745,7 @@ class _People:
     pix_l: list  # the same, rounded, as nested lists of ints (for OpenCV's points)
     owner_depth: np.ndarray  # (K, 17, 3) float32 depths of the parts each keypoint lies on
     part_depth: np.ndarray | None = None  # (K, parts) float32, NaN for parts not drawn
-    colours: list[list[tuple]] | None = None  # [person][material] shaded RGB
+    colours: list[list[list[float]]] | None = None  # [person][material] shaded RGB
 
 
 # Which keypoints each segment covers (for the visibility ground truth).
@@ -863,7 +867,8 @@ class _View:
         cam, z = cam[index], z[index]
         shade = self.light.shade(faces.normals[index] @ self.light_dir)
         rgb = np.clip(faces.colours[index] * shade[:, None] * self.colour_scale - self.bias, 0, 255)
-        all_front = (z >= self.near).all(axis=1)
+        # (F,), not the scalar numpy's stubs allow for a reduction along an axis.
+        all_front = cast(np.ndarray, (z >= self.near).all(axis=1))
         pix = self.fixed(np.where(all_front[:, None, None], cam, (0.0, 0.0, 1.0)))
         outlines: list[np.ndarray] = []
         depths: list[float] = []
@@ -1093,7 +1098,7 @@ class _View:
         uv = cam[..., :2] / z_safe * self.scale + self.offset
         pad = (self.fx * _ONE * 0.15) / z_safe
         hit = front & (uv + pad >= 0.0) & (uv - pad < self.camera._fixed_size)
-        drawn = hit.all(axis=2).any(axis=1)
+        drawn = cast(np.ndarray, hit.all(axis=2)).any(axis=1)  # (K, P) before any(), not a scalar
         if not drawn.any():
             return None
         if int(drawn.sum()) > MAX_INSTANCES:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -17,6 +17,10 @@ from fjoin_env.geometry import wrap_angle
 from fjoin_env.people import Crowd
 from fjoin_env.physics import DiffDrive, World
 from fjoin_env.scene import Scene, build_scene
+
+if TYPE_CHECKING:  # the camera (and cv2) is imported only when an env needs one
+    from fjoin_env.camera import EgoCamera
+    from fjoin_env.frames import EgoFrame
 
 OBSERVATIONS = ("oracle", "ego")
 APPROACH_WINDOW = 1.0  # [m] of path over which the approach direction is measured
@@ -120,7 +124,7 @@ class JoinEnv(gym.Env):
         self.rw = {k: float(v) for k, v in cfg["rewards"].items()}
         self.reward_weights = tuple(self.rw[k] for k in REWARD_TERMS)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        self.camera = None
+        self.camera: EgoCamera | None = None
         if observation == "oracle":
             self.observation_space = O.vector_space(self.max_range)
         else:
@@ -136,9 +140,9 @@ class JoinEnv(gym.Env):
                 }
             )
         self.scene: Scene | None = None
-        self.last_frame = None
+        self.last_frame: EgoFrame | None = None
 
-    def _make_camera(self):
+    def _make_camera(self) -> EgoCamera:
         from fjoin_env.camera import EgoCamera
 
         return EgoCamera(self.config["camera"])
@@ -183,7 +187,8 @@ class JoinEnv(gym.Env):
         self.crowd = Crowd(scene, cfg, self.np_random)
         self.robot_radius = float(cfg["robot"]["radius"])
         self.start_pose = scene.robot_start.astype(float).copy()
-        self.pose = tuple(float(v) for v in scene.robot_start)
+        x0, y0, yaw0 = (float(v) for v in scene.robot_start)
+        self.pose = (x0, y0, yaw0)
         self.time_s = 0.0
         self.steps = 0
         self.trail_xy: list[tuple[float, float]] = [self.pose[:2]]
@@ -204,7 +209,9 @@ class JoinEnv(gym.Env):
         # Plain tuples: with a handful of static obstacles, Python math beats numpy's call cost.
         self.obstacle_shapes: list[tuple[float, ...]] = []
         self.clutter_shapes: list[tuple[float, ...]] = []
+        assert self.scene is not None  # set by _start
         for o in self.scene.obstacles:
+            shape: tuple[float, ...]
             if o.kind == "plant":
                 shape = (0.0, o.center[0], o.center[1], o.size[0])
             else:
@@ -321,6 +328,7 @@ class JoinEnv(gym.Env):
     # -- geometry and rewards --------------------------------------------------------------------
     def _cache_constants(self) -> None:
         # Per-episode constants as plain floats: the step loop reads them thousands of times.
+        assert self.scene is not None  # set by _start
         cfg, g = self.config, self.scene.target
         self.ospace_margin = float(cfg["social"]["ospace_margin"])
         self.personal_limit = float(cfg["social"]["personal_space"]) + self.robot_radius
@@ -361,6 +369,7 @@ class JoinEnv(gym.Env):
         # People relative to the robot as plain floats: for a dozen people a list comprehension
         # beats numpy's per-call cost, and the observation reads them as floats anyway.
         sqrt = math.sqrt
+        assert self.scene is not None  # set by _start
         self.people_xy = people = self.scene.positions.tolist()
         self.people_distance = dist = [
             sqrt((px - x) * (px - x) + (py - y) * (py - y)) for px, py in people
@@ -431,6 +440,7 @@ class JoinEnv(gym.Env):
         dist = self.people_distance
         if dist:
             xy = self.people_xy
+            assert self.scene is not None  # people are seen only after reset()
             body = self.scene.body_yaw.tolist()
             member = self.in_target_list
             order = sorted(self.people_index, key=dist.__getitem__)
@@ -448,6 +458,7 @@ class JoinEnv(gym.Env):
         return O.encode_values(group, speed, people, obstacles, self.max_range)
 
     def _observe_ego(self) -> dict[str, np.ndarray]:
+        assert self.camera is not None and self.scene is not None  # ego envs make one in __init__
         frame = self.camera.render(self.scene, self.pose, self.time_s, self.np_random)
         self.last_frame = frame
         x0, y0, yaw0 = self.start_pose
@@ -486,6 +497,7 @@ class JoinEnv(gym.Env):
         return abs(math.degrees(wrap_angle(travel - self.nearest_spot[2])))
 
     def _info(self, rewards: dict[str, float]) -> dict[str, Any]:
+        assert self.scene is not None  # set by _start
         info = {
             "success": self.succeeded,
             "collision": self.collided,
@@ -537,5 +549,6 @@ class JoinEnv(gym.Env):
                     self.scene, self.pose, self.time_s, np.random.default_rng(self.steps)
                 )
             )
+            assert frame is not None  # an ego env's reset() rendered one
             view = beside(view, frame.rgb)
         return view

@@ -36,6 +36,7 @@ keeps left and right in the image, and its +90 view is its -90 view (its bins ar
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -272,7 +273,12 @@ def ring_radius(positions: np.ndarray, center: np.ndarray) -> float:
     return _mean_distance(rel)
 
 
-def viewing_angle(kind: str, center: np.ndarray, join_yaw: float, camera_xy: np.ndarray) -> float:
+def viewing_angle(
+    kind: str,
+    center: Sequence[float] | np.ndarray,
+    join_yaw: float,
+    camera_xy: Sequence[float] | np.ndarray,
+) -> float:
     """The paper's approach (viewing) angle [deg] in -90..90, folded by the kind's symmetry."""
     if kind not in _KNOWN:
         check_formation(kind)

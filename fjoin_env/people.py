@@ -14,9 +14,9 @@ All of it is driven by the generator passed in; nothing here touches the physics
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -115,7 +115,7 @@ class Crowd:
         dt: float,
         robot_x: float,
         robot_y: float,
-        spot: np.ndarray | None,
+        spot: Sequence[float] | np.ndarray | None,
         obstacle_points: Callable[[float, float], list[tuple[float, float]]],
     ) -> list[int]:
         """Advance everyone by ``dt`` [s]; return the indices of people who moved.
@@ -239,7 +239,7 @@ class Crowd:
         return self.walker_list.copy()
 
     def _accommodate(
-        self, dt: float, robot_x: float, robot_y: float, spot: np.ndarray
+        self, dt: float, robot_x: float, robot_y: float, spot: Sequence[float] | np.ndarray
     ) -> list[int]:
         onset = self.onset
         distance = math.hypot(robot_x - spot[0], robot_y - spot[1])
@@ -272,7 +272,9 @@ class Crowd:
             moved.append(i)
         return moved
 
-    def _beside(self, spot: np.ndarray) -> list[tuple[int, float, float, float, float]]:
+    def _beside(
+        self, spot: Sequence[float] | np.ndarray
+    ) -> list[tuple[int, float, float, float, float]]:
         """The two members nearest ``spot`` when at home: index, home x, y, unit vector away."""
         key = (float(spot[0]), float(spot[1]))
         beside = self._beside_cache.get(key)
@@ -289,11 +291,12 @@ class Crowd:
         return beside
 
 
-def _writable_floats(scene: Scene, name: str) -> memoryview:
+def _writable_floats(scene: Scene, name: str) -> memoryview[float]:
     """A memoryview of one of the scene's arrays, made C-ordered float64 first if it is not."""
     array = getattr(scene, name)
     if array.dtype != np.float64 or not array.flags.c_contiguous or not array.flags.writeable:
         # The crowd moves people in place: they need floats it can write.
         array = np.array(array, dtype=np.float64)
         setattr(scene, name, array)
-    return memoryview(array)
+    # typeshed types a view made from a buffer as of ints; this one's format is "d".
+    return cast("memoryview[float]", memoryview(array))

@@ -26,6 +26,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from fjoin_env.body import ARM_POSES, Appearance
 
@@ -136,7 +137,7 @@ _MOUTH = np.array([0.85, 0.25, -0.45])
 _NOSE_OUT = 1.08  # the nose tip stands out of the sphere [x head radius]
 
 
-def _unit(v: Sequence[float]) -> np.ndarray:
+def _unit(v: ArrayLike) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     return a / np.linalg.norm(a)
 
@@ -307,7 +308,6 @@ def articulate(
         pick = np.arange(len(gesturing))
         arms = (1.0 - frac) * tables[pick, i0] + frac * tables[pick, (i0 + 1) % _GESTURE_STEPS]
         local[np.array(gesturing)[:, None], _ARM_POINTS] = arms
-    h = params[:, _P_HEIGHT]
     r = np.array(radius)
 
     # Idle sway: the body leans as an inverted pendulum on the ankles.
@@ -346,7 +346,7 @@ def articulate(
         segment_radius=shape[:, 3 : 3 + n_seg],
         segment_end_radius=shape[:, 3 + n_seg : 3 + 2 * n_seg],
         segment_present=present,
-        height=h,
+        height=params[:, _P_HEIGHT],
         forearm_to_hand=shape[:, -1] > 0.5,
     )
 

@@ -82,8 +82,8 @@ def draw_topdown(
 
     head = scene.head_yaw
     for i, (x, y) in enumerate(scene.positions):
-        g = int(scene.group_of[i])
-        colour = GROUP_COLOURS[g % len(GROUP_COLOURS)] if g >= 0 else OUTLIER_COLOUR
+        gi = int(scene.group_of[i])
+        colour = GROUP_COLOURS[gi % len(GROUP_COLOURS)] if gi >= 0 else OUTLIER_COLOUR
         cv2.circle(img, px(x, y), pr(person_radius), colour, -1, cv2.LINE_AA)
         cv2.circle(img, px(x, y), pr(person_radius), (40, 40, 40), 1, cv2.LINE_AA)
         b = scene.body_yaw[i]
