@@ -730,7 +730,8 @@ _CANDIDATE_STRIDES = np.array([PAIR_STRIDES[0], 0.0, PAIR_STRIDES[1], PAIR_STRID
 _add, _minimum, _maximum = np.add.reduce, np.minimum.reduce, np.maximum.reduce
 # Constants met by arrays every call, as 0-d float64 arrays: the same numbers as the Python
 # floats (the same loops run), without numpy converting a Python scalar each time (~0.2 us).
-_ZERO, _HALF, _MINUS_ONE, _INF = np.array(0.0), np.array(0.5), np.array(-1.0), np.array(np.inf)
+_ZERO, _HALF, _MINUS_ONE = np.array(0.0), np.array(0.5), np.array(-1.0)
+_INF_0D = np.array(np.inf)  # not _INF, the finite cost of a blocked centre
 _SMALL = np.array(1e-9)  # [m] the smallest length divided by
 _BLOCK_CAP, _NEIGHBOUR_RADIUS = np.array(BLOCK_CAP), np.array(NEIGHBOUR_RADIUS)
 _TIE_0D, _OSPACE_STRIDE_MIN = np.array(_TIE), np.array(OSPACE_STRIDE_MIN)
@@ -1218,7 +1219,7 @@ def _member_rows(
     count = np.subtract(size, weight, out=out[9])  # members other than this person (>= 1)
     np.divide(weight @ logits, count, out=out[7])
     # The weakest pair logit to another member (oneself: the +inf diagonal of logits_inf).
-    _minimum(np.where(mask[:, None, :], logits_inf, _INF), axis=2, out=out[8])
+    _minimum(np.where(mask[:, None, :], logits_inf, _INF_0D), axis=2, out=out[8])
     # Visibility: person k nearer the centre than person a whose projection on the line
     # a -> centre falls between them (along = (k - a) . (centre - a) in (0, |v| (|v| - _TIE));
     # nearer the centre already makes along > 0); its distance from that line. The margin

@@ -28,6 +28,7 @@ from perception.groups import (
     GroupParams,
     GroupTracker,
     PersonFollower,
+    _Frame,
     _greedy_clustering,
     correlation_clustering,
     default_affinity,
@@ -194,6 +195,22 @@ def test_bad_detector_input_is_named():
         GroupTracker().update(np.zeros(2), np.ones(2), np.zeros(2), ids=[4, 4])
     empty = detect(np.zeros(0), np.zeros(0), np.zeros(0))
     assert empty.groups == [] and empty.singletons.size == 0
+
+
+def test_a_blocked_centre_costs_a_finite_1e12():
+    # The vote model's cost of a person at a centre someone blocks is the finite 1e12 it
+    # documents, not inf (a 0-d inf of the same name further down the module replaced it):
+    # summed over a group's members, as _Frame.fit ranks its seeds, a centre blocked for one
+    # member must still beat one blocked for two.
+    xy = np.array([[0.0, 0.0], [0.4, 0.0], [0.8, 0.0]])  # in a row, all facing +x
+    frame = _Frame(xy, np.zeros(3), GroupParams(), 0.0)
+    centres = np.array([[0.6, 0.05, 0.7], [1.5, 0.0, 0.7]])
+    blocked = frame._terms(centres)[3]
+    assert blocked.sum(axis=0).tolist() == [1, 2]
+    cost = frame.cost(centres)
+    assert np.all(cost[blocked] == 1e12)
+    summed = cost.sum(axis=0)
+    assert summed[0] < summed[1]
 
 
 # -- the standard protocol ------------------------------------------------------------------
