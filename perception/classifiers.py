@@ -220,7 +220,7 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
         )
         self.classes_ = numeric["svc"].classes_
         self.n_support_vectors_ = int(numeric["svc"].support_vectors_.shape[0])
-        self._compiled = None
+        self._compiled: CompiledRBF | None = None
         return self
 
     def predict(self, X: Sequence[GroupLike]) -> np.ndarray:
@@ -411,6 +411,7 @@ class CompiledRBF:
         ``None`` when a decision lies within its bound of zero (class docstring)."""
         zz = float(z @ z)
         z_norm = math.sqrt(zz)
+        assert self.support_vectors_t32 is not None  # predict_index calls only when it is
         zs = z.astype(np.float32) @ self.support_vectors_t32
         # -gamma |z - s|^2 = 2 gamma z.s - gamma |s|^2 - gamma |z|^2, clipped at 0 as the
         # distance is, into a buffer one longer whose last value is the padding's 0.
@@ -481,7 +482,7 @@ class CompiledRBF:
                     return np.array([certain], dtype=np.int64)
             decision = self._decision(Z)[0]
             winner = np.where(decision > 0.0, self.first, self.second)
-            return np.bincount(winner, minlength=self.n_classes).argmax(keepdims=True)
+            return np.bincount(winner, minlength=self.n_classes).argmax(axis=0, keepdims=True)
         out = np.empty(len(X), dtype=np.int64)
         for at in range(0, len(X), self.BLOCK):
             Z = (X[at : at + self.BLOCK] - self.mean) / self.scale

@@ -211,7 +211,7 @@ def as_group(
             item.pose_boxes,
         )
     if isinstance(item, Detections):
-        return Group(item.array(), tuple(item.image_size), formation)
+        return Group(item.array(), item.image_size, formation)
     if isinstance(item, np.ndarray):
         kp = np.asarray(item, dtype=np.float64)
         if kp.ndim == 2:
@@ -424,7 +424,8 @@ def _slot_indices(kp: np.ndarray, max_people: int) -> np.ndarray:
     return np.sort(np.argsort(-mean_score, kind="stable")[:max_people])
 
 
-class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
+# scikit-learn has no type information: mypy cannot see _SetOutputMixin's class keyword.
+class PoseFeatures(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):  # type: ignore[call-arg]
     """Groups of poses -> fixed-length feature vectors (the paper's encoding by default).
 
     (``auto_wrap_output_keys=None``: ``transform`` returns its array as it is, without
@@ -1011,7 +1012,7 @@ def _estimate_ground(
     columns = (_add(kp[:, :, 0] * cols, axis=1), _add(cols, axis=1), _any(use, axis=1))
     # A few numbers a pose: Python floats, where numpy's cost per call would outweigh the
     # arithmetic; the same IEEE operations in the same order as on arrays, so the same bits.
-    out = []
+    out: list[float] = []
     for s_w, s_a, s_aa, s_b, s_ab, u_sum, u_count, seen in zip(
         *(v.tolist() for v in sums + columns), strict=True
     ):

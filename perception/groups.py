@@ -119,7 +119,7 @@ class GroupParams:
         if not (q is None or q == "auto" or (isinstance(q, (int, float)) and 0 <= q < math.pi)):
             raise ValueError(f"orientation_quantum must be None, 'auto' or in [0, pi), got {q!r}")
 
-    def with_updates(self, **changes: float) -> GroupParams:
+    def with_updates(self, **changes: Any) -> GroupParams:
         """A copy with some settings changed."""
         return replace(self, **changes)
 
@@ -502,7 +502,7 @@ def _facility_location(
         if delta_add[k] < best_delta:
             best_delta, best_move = float(delta_add[k]), ("add", k, -1)
         # Drop one, or swap one for a closed candidate.
-        for j in np.flatnonzero(is_open):
+        for j in np.flatnonzero(is_open).tolist():
             without = is_open.copy()
             without[j] = False
             rest = served(without)
@@ -1069,9 +1069,9 @@ def _cluster(pair_weights: np.ndarray, pairs: _Pairs) -> list[int]:
                 labels[a] = members[sub[local]]
         else:
             partition_labels, together = _partitions(m)
-            local = _pairs(m)
+            local_pairs = _pairs(m)
             index = np.array(members)
-            inside = pair_weights[pairs.index[index[local.i], index[local.j]]]
+            inside = pair_weights[pairs.index[index[local_pairs.i], index[local_pairs.j]]]
             best = (together @ inside).argmax()
             for a, label in zip(members, partition_labels[best].tolist()):
                 labels[a] = members[label]
@@ -1393,8 +1393,8 @@ def _detect_affinity(
     n = len(xy)
     quantum = _resolve_quantum(params, theta)
     if n < 2:
-        labels = np.full(n, -1, dtype=int)
-        return GroupDetection([], np.arange(n), labels, 0.0, quantum), np.zeros(0)
+        no_labels = np.full(n, -1, dtype=int)
+        return GroupDetection([], np.arange(n), no_labels, 0.0, quantum), np.zeros(0)
     z = xy @ _TO_COMPLEX
     f = np.exp(_IMAGINARY_UNIT * theta)
     f_slow = f if theta_slow is None else np.exp(_IMAGINARY_UNIT * theta_slow)
@@ -1644,6 +1644,7 @@ class GroupTracker:
                 raise ValueError(f"{len(ids)} ids for {len(xy)} people")
             if len(set(ids.tolist())) != len(ids):
                 raise ValueError("ids must be unique within a frame")
+        theta_slow: np.ndarray | None
         mapping, theta_slow = self.follower.step(xy, theta, ids)
         if self.follower.facing_memory == 0:
             theta_slow = None

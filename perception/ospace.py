@@ -52,8 +52,10 @@ def ospace_center(xy: np.ndarray, yaw: np.ndarray, votes_center: np.ndarray) -> 
     if len(xy) == 2:
         # Which of the three pair shapes, and on which side, is all the facings decide; a
         # pair's centre far from the votes means they decided wrong.
-        center = _pair_center(xy, yaw)
-        return votes_center if math.hypot(*(center - votes_center)) > MAX_SHIFT else center
+        pair_center = _pair_center(xy, yaw)
+        if math.hypot(*(pair_center - votes_center)) > MAX_SHIFT:
+            return votes_center
+        return pair_center
     center = _ring_center(xy)
     if center is None or not _faced(xy, yaw, center):
         return votes_center

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -53,6 +53,9 @@ from perception.ground import CameraMount
 from perception.groups import GroupParams, detect
 from perception.ospace import absorb, ospace_center
 from perception.perceiver import Perceiver, SceneEstimate
+
+if TYPE_CHECKING:
+    from fjoin_env.env import JoinEnv
 
 OBSTACLE_STRIDE = 8  # [px] depth sub-sampling for obstacle points
 OBSTACLE_MIN_HEIGHT = 0.12  # [m] above the floor
@@ -142,10 +145,11 @@ class PerceptionObservation(gym.Wrapper):
         group_params: GroupParams | None = None,
     ) -> None:
         super().__init__(env)
-        base = env.unwrapped
+        base = cast("JoinEnv", env.unwrapped)
         if getattr(base, "observation_mode", None) != "ego":
             raise ValueError("PerceptionObservation wraps fjoin/Join-v0 with observation='ego'")
         camera = base.camera
+        assert camera is not None  # an ego env makes its camera in __init__
         self.perceiver = perceiver or Perceiver(
             camera.intrinsics,
             CameraMount.from_camera_config(base.config["camera"]),
@@ -430,7 +434,7 @@ class PerceptionObservation(gym.Wrapper):
     def _clear_of_everyone(self, spots: np.ndarray, center: np.ndarray) -> np.ndarray:
         """Push spots outward until clear of every tracked person, not only the members found
         (a member perception missed must not end up beside the robot)."""
-        robot_r = float(self.env.unwrapped.config["robot"]["radius"])
+        robot_r = float(cast("JoinEnv", self.env.unwrapped).config["robot"]["radius"])
         clearance = robot_r + INTIMATE_SPACE + SPOT_MARGIN
         everyone = np.array([t.xy for t in self.tracks]).reshape(-1, 2)
         out = spots.copy()
@@ -550,7 +554,7 @@ class PerceptionObservation(gym.Wrapper):
             spots = joining_spots(
                 group["xy"],
                 center,
-                robot_radius=float(self.env.unwrapped.config["robot"]["radius"]),
+                robot_radius=float(cast("JoinEnv", self.env.unwrapped).config["robot"]["radius"]),
                 tolerance=CANDIDATE_GAP_TOLERANCE,
             )
             spots = self._clear_of_everyone(spots, center)
