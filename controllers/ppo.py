@@ -434,7 +434,8 @@ def save_policy(
         features,
     )
     arrays_path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {"obs_scale": np.asarray(obs_scale, np.float32)}
+    # Any values: mypy would match an array in **arrays against savez's allow_pickle flag.
+    arrays: dict[str, Any] = {"obs_scale": np.asarray(obs_scale, np.float32)}
     arrays["log_std"] = np.asarray(log_std, np.float32)
     for i, (w, b) in enumerate(weights):
         arrays[f"w{i}"] = np.asarray(w, np.float32)

@@ -81,7 +81,7 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -214,6 +214,7 @@ class _Builder:
     # -- the group and the camera --------------------------------------------------------------
     def build(self) -> tuple[Scene, np.ndarray, dict[str, Any]]:
         rng = self.rng
+        nominal: float  # [deg] the viewing angle aimed at
         if self.kind.startswith("formation"):
             formation, nominal = CELLS[self.index % len(CELLS)]
             nominal = nominal + float(rng.normal(0.0, ANGLE_JITTER))
@@ -627,7 +628,8 @@ def save(arrays: dict[str, np.ndarray], path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.stem + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
+    # Any values: mypy would match an array in **arrays against savez's allow_pickle flag.
+    np.savez_compressed(tmp, **cast(dict[str, Any], arrays))
     tmp.replace(path)
     return path
 

@@ -109,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
         if args.ego and ego_png is None:
             ego_png = args.out.with_name(args.out.stem + "_ego.png")
             estimate = env.last_estimate
+            assert estimate is not None  # reset() and every step perceive a frame
             picture = draw_detections(info["ego_frame"].rgb, estimate.detections)
             ego_png.parent.mkdir(parents=True, exist_ok=True)
             cv2.imwrite(str(ego_png), cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))
@@ -132,8 +133,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         width = max(map(len, metrics))
         for key, value in metrics.items():
-            shown = f"{value:.3f}" if isinstance(value, float) else value
-            print(f"{key:<{width}}  {shown}")
+            text = f"{value:.3f}" if isinstance(value, float) else value
+            print(f"{key:<{width}}  {text}")
     print(f"wrote {args.out}", file=sys.stderr)
     return 0
 

@@ -332,7 +332,10 @@ class FitOptions:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> FitOptions:
         """From the plain dict a stored fit keeps as ``fit_options`` (lists become tuples)."""
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+        values: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in data.items()
+        }
+        return cls(**values)
 
 
 @dataclass
@@ -427,7 +430,7 @@ def stream_groups(
     """Detected groups (ids) of every frame of a stream, exactly as the tracker finds them
     (``keep``: the tracker's hysteresis, :attr:`AffinityModel.keep_bonus`)."""
     logits = logits if logits is not None else smoothed_logits(stream, model, memory)
-    out = []
+    out: list[list[list[int]]] = []
     before = np.zeros((0, 0), dtype=bool)  # previous frame: who shared a detected group
     for fs, w in zip(stream, logits):
         n = len(fs.ids)
@@ -455,7 +458,7 @@ def stream_groups(
 
 def _member_samples(
     stream: Sequence[FrameSample], model: AffinityModel
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Membership features of everyone for every annotated group (its o-space centre as the
     recorded scenes place it), labels (1: a member), whether the sample's frame has
     quantised orientations and how many samples its frame gave."""

@@ -447,7 +447,7 @@ def evaluate(
     pred_kind = models["formation"].predict(groups)
     pred_rule = rules.predict(groups)
     pathi = np.array([b in PATHI_VIEWS[k] for k, b in zip(kinds, bins, strict=True)])
-    table2 = {
+    table2: dict[str, Any] = {
         "all_views": per_class_scores(kinds, pred_kind, formations),
         "pathi_views": per_class_scores(kinds[pathi], pred_kind[pathi], formations),
         "rule_all_views": per_class_scores(kinds, pred_rule, formations),
@@ -514,7 +514,7 @@ def save_models(models: dict[str, Any], directory: Path, report: dict[str, Any])
     """Write the four model files; returns their paths and sizes."""
     from perception.model_io import SUFFIX, save_model
 
-    files = {}
+    files: dict[str, Any] = {}
     for name, model in models.items():
         if name not in MODEL_NAMES:
             continue

@@ -53,12 +53,15 @@ import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
 
 from fjoin_env import observation as O
+
+if TYPE_CHECKING:
+    from fjoin_env.env import JoinEnv
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "ppo.json"
 EPISODE_STEPS = 600  # the registration's time limit
@@ -157,6 +160,7 @@ class PolicyFeatures(gym.ObservationWrapper):
     def __init__(self, env: gym.Env, features: str) -> None:
         super().__init__(env)
         self.features = features
+        assert isinstance(env.observation_space, gym.spaces.Box)  # the oracle-layout vector
         max_range = float(env.observation_space.high[O.SPOT.start])
         self.observation_space = features_space(features, max_range)
 
@@ -202,7 +206,7 @@ class ShieldedActions(gym.Wrapper):
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
         self.last_observation = obs
-        self.max_speed = float(self.env.unwrapped.config["robot"]["max_speed"])
+        self.max_speed = float(cast("JoinEnv", self.env.unwrapped).config["robot"]["max_speed"])
         return obs, info
 
     def step(self, action: Any):
@@ -255,6 +259,7 @@ def run_episode(env: gym.Env, expert: Any, job: EpisodeJob) -> dict[str, Any]:
     start = np.ones(1, dtype=bool)
     expert_state = student_state = None
     observations, labels, rewards = [], [], []
+    info: dict[str, Any]
     perturb, done, info = 0, False, {}
     while not done:
         label, expert_state = expert.predict(obs, expert_state, start, True)
@@ -704,13 +709,13 @@ class Trainer:
         self.next_seed += n
         return out
 
-    def validate(self, policy: Any, label: str) -> dict[str, float]:
+    def validate(self, policy: Any, label: str) -> dict[str, Any]:
         """Score ``policy`` on the validation episodes; keep it if it is the best so far."""
         student = numpy_policy(policy, self.config)
         jobs = [EpisodeJob(s, student, expert_share=0.0) for s in self.validation_seeds]
         if not jobs:
             return {}
-        report = outcome(self.runner.run(jobs, f"validate {label}", self.show))
+        report: dict[str, Any] = outcome(self.runner.run(jobs, f"validate {label}", self.show))
         report["stage"] = label
         # Joining matters most; among equals, fewer collisions.
         score = (report["success_rate"], -report["collision_rate"])
@@ -798,11 +803,13 @@ class Trainer:
         total = int(config["total_timesteps"])
         n_envs = int(config["n_envs"])
         t0 = time.perf_counter()
+        classes: dict[str, type[DummyVecEnv] | type[SubprocVecEnv]]
+        classes = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}
         vec_env = make_vec_env(
             make_training_env,
             n_envs=n_envs,
             seed=self.seed + 1_000_000,  # then each env's own stream: no evaluation seed
-            vec_env_cls={"dummy": DummyVecEnv, "subproc": SubprocVecEnv}[config["vec_env"]],
+            vec_env_cls=classes[config["vec_env"]],
             vec_env_kwargs={"start_method": "spawn"} if config["vec_env"] == "subproc" else None,
             env_kwargs={"config": config},
         )
