@@ -66,10 +66,12 @@ def sample_appearance(
     """Draw a person's appearance."""
 
     def colour() -> tuple[int, int, int]:
-        return tuple(int(v) for v in rng.integers(20, 236, size=3))  # type: ignore[return-value]
+        r, g, b = (int(v) for v in rng.integers(20, 236, size=3))
+        return r, g, b
 
     def pick(table: np.ndarray) -> tuple[int, int, int]:
-        return tuple(int(v) for v in table[rng.integers(len(table))])  # type: ignore[return-value]
+        r, g, b = (int(v) for v in table[rng.integers(len(table))])
+        return r, g, b
 
     # The first nine draws keep their order of the original model, so scenes stay comparable.
     return Appearance(

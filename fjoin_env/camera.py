@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import repeat
 from operator import itemgetter
 from typing import Any, cast, overload
@@ -447,7 +447,8 @@ class EgoCamera:
 
         rgb = self._background(light, level, inside, colour_scale).copy()
         if inside:
-            depth = self._room_depth(view, room)  # type: ignore[arg-type]
+            assert room is not None  # inside is inside a room
+            depth = self._room_depth(view, room)
         else:
             depth = self._floor_depth.copy()
         instances = np.zeros((self.height, self.width), dtype=np.uint8)
@@ -610,7 +611,7 @@ class _Faces:
             np.concatenate([p.corners for p in parts]),
             np.concatenate([p.normals for p in parts]),
             np.concatenate([p.colours for p in parts]),
-            np.concatenate([p.offsets for p in parts]),  # type: ignore[misc]
+            np.concatenate([p.offsets for p in parts]),
         )
 
 
@@ -626,8 +627,8 @@ class _StaticScene:
     border: list[Obstacle]  # the room's walls
     plants: np.ndarray  # (P, 4): x, y, radius, height [m]
     plant_colours: np.ndarray  # (P, 3) foliage RGB
-    wall_rgb: np.ndarray = None  # type: ignore[assignment]
-    inside_faces: _Faces = None  # type: ignore[assignment]  # room faces first, then boxes
+    wall_rgb: np.ndarray
+    inside_faces: _Faces = field(init=False)  # room faces first, then boxes
     _outside: _Faces | None = None
 
     def __post_init__(self) -> None:

@@ -206,7 +206,7 @@ def load_recording(path: str | Path) -> Recording:
         units=str(raw["units"]),
         orientation=str(raw.get("orientation", "")),
         params=dict(raw.get("params") or {}),
-        fov=fov,  # type: ignore[arg-type]
+        fov=fov,
         frames=frames,
     )
 

@@ -91,7 +91,8 @@ class _SceneBuilder:
     def __init__(self, config: dict[str, Any], rng: np.random.Generator) -> None:
         self.cfg = config
         self.rng = rng
-        self.room = tuple(float(v) for v in config["room"]["size"])
+        width, depth = (float(v) for v in config["room"]["size"])
+        self.room = (width, depth)
         self.person_radius = float(config["people"]["radius"])
         self.robot_radius = float(config["robot"]["radius"])
         self.tries = int(config["scene"]["max_placement_tries"])
@@ -142,7 +143,7 @@ class _SceneBuilder:
             appearances=[sample_appearance(self.rng) for _ in range(n)],
             groups=self.groups,
             obstacles=self.obstacles + self._walls(),
-            room_size=self.room,  # type: ignore[arg-type]
+            room_size=self.room,
             robot_start=self.robot_start,
             target_group=target,
         )

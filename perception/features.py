@@ -55,7 +55,7 @@ import functools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, TransformerMixin
@@ -198,7 +198,8 @@ def as_group(
     Arrays and pose lists are sorted left to right, as :class:`Detections` already is.
     ``image_size`` is used where the item does not carry one (default 640 x 480).
     """
-    size = tuple(image_size) if image_size is not None else DEFAULT_IMAGE_SIZE
+    # tuple() takes a list or array too; Group checks that it holds two positive numbers.
+    size = DEFAULT_IMAGE_SIZE if image_size is None else cast("tuple[int, int]", tuple(image_size))
     if isinstance(item, Group):
         if formation is None:
             return item
@@ -211,7 +212,7 @@ def as_group(
             item.pose_boxes,
         )
     if isinstance(item, Detections):
-        return Group(item.array(), item.image_size, formation)
+        return Group(item.array(), cast("tuple[int, int]", tuple(item.image_size)), formation)
     if isinstance(item, np.ndarray):
         kp = np.asarray(item, dtype=np.float64)
         if kp.ndim == 2:
@@ -220,11 +221,11 @@ def as_group(
             raise ValueError(f"expected poses as (n, {N_KEYPOINTS}, 3), got an array {kp.shape}")
         poses = sort_left_to_right([Pose(k, 1.0) for k in kp])
         kp = np.stack([p.keypoints for p in poses]) if poses else kp
-        return Group(kp, size, formation)  # type: ignore[arg-type]
+        return Group(kp, size, formation)
     if isinstance(item, Sequence) and all(isinstance(p, Pose) for p in item):
         poses = sort_left_to_right(list(item))
         kp = np.stack([p.keypoints for p in poses]) if poses else np.zeros((0, N_KEYPOINTS, 3))
-        return Group(kp, size, formation)  # type: ignore[arg-type]
+        return Group(kp, size, formation)
     raise TypeError(
         "a group is Detections, a list of Pose, an (n, 17, 3) array or a Group; "
         f"got {type(item).__name__}"

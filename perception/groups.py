@@ -45,7 +45,7 @@ import json
 import math
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -897,6 +897,12 @@ class AffinityModel:
     member_quantised_coef: tuple[float, ...] = ()
     member_quantised_intercept: float = 0.0
     keep_bonus: float = 0.0
+    # Set on each instance by __post_init__ (index 0: continuous orientations, 1: quantised);
+    # declared ClassVar only to keep them out of the dataclass fields, so out of as_dict.
+    _pair_weights: ClassVar[tuple[np.ndarray, ...]]
+    _pair_biases: ClassVar[tuple[float, ...]]
+    _member_weights: ClassVar[tuple[np.ndarray, ...]]
+    _member_biases: ClassVar[tuple[float, ...]]
 
     def __post_init__(self) -> None:
         for names, prefix in ((FEATURE_NAMES, ""), (MEMBER_FEATURE_NAMES, "member_")):
@@ -962,18 +968,18 @@ class AffinityModel:
         """Pair logits (without ``bias``) of pair features ``(P, k)``; ``quantised``: the
         frame's orientations are quantised (its own weights, when the model has them)."""
         q = int(bool(quantised))
-        return features @ self._pair_weights[q] + self._pair_biases[q]  # type: ignore[attr-defined]
+        return features @ self._pair_weights[q] + self._pair_biases[q]
 
     def member_logits(self, features: np.ndarray, quantised: bool = False) -> np.ndarray:
         """Membership logits of member features ``(..., k)``."""
         q = int(bool(quantised))
-        return features @ self._member_weights[q] + self._member_biases[q]  # type: ignore[attr-defined]
+        return features @ self._member_weights[q] + self._member_biases[q]
 
     def member_logits_rows(self, rows: np.ndarray, quantised: bool = False) -> np.ndarray:
         """Membership logits of member features given as rows ``(k, ...)``."""
         q = int(bool(quantised))
-        flat = self._member_weights[q] @ rows.reshape(len(rows), -1)  # type: ignore[attr-defined]
-        return flat.reshape(rows.shape[1:]) + self._member_biases[q]  # type: ignore[attr-defined]
+        flat = self._member_weights[q] @ rows.reshape(len(rows), -1)
+        return flat.reshape(rows.shape[1:]) + self._member_biases[q]
 
 
 # -- correlation clustering ----------------------------------------------------------------
@@ -1400,7 +1406,7 @@ def _detect_affinity(
     f_slow = f if theta_slow is None else np.exp(_IMAGINARY_UNIT * theta_slow)
     pairs, rows, delta = _pair_rows(z, f, quantum, None if theta_slow is None else f_slow)
     q = int(quantum > 0.0)
-    w = model._pair_weights[q] @ rows + model._pair_biases[q]  # type: ignore[attr-defined]
+    w = model._pair_weights[q] @ rows + model._pair_biases[q]
     if previous_logits is not None and model.memory > 0:
         before = previous_logits.take(pairs.flat)
         w = np.where(np.isfinite(before), model.memory * before + (1.0 - model.memory) * w, w)

@@ -44,7 +44,7 @@ import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 
@@ -411,7 +411,7 @@ def parse_coco(
     for image_id in sorted(by_image, key=lambda k: (isinstance(k, str), k)):
         given = image_size
         if image_sizes is not None and image_id in image_sizes:
-            given = tuple(image_sizes[image_id])  # type: ignore[assignment]
+            given = cast("tuple[int, int]", tuple(image_sizes[image_id]))  # checked below
         image_where = where.at(f"image_id {image_id}")
         size = _resolve_size(
             sizes.get(image_id),
