@@ -3,8 +3,8 @@
 ``fjoin train ppo`` trains a stable-baselines3 ``MlpPolicy`` and exports its *actor* (the
 layers that give the action mean, and the log standard deviation) as a policy file pair:
 
-* ``NAME.json``, the header: ``format`` (``"fjoin-ppo-mlp"``), ``version`` (2; version 1
-  files, one raw frame, still load), ``obs_size`` (65, the layout of
+* ``NAME.json``, the header: ``format`` (``"fjoin-ppo-mlp"``), ``version`` (3; versions 1
+  and 2 still load: version 1 sees one raw frame), ``obs_size`` (65, the layout of
   :mod:`fjoin_env.observation`), ``frame_stack`` (how many of the latest observations the
   network sees, oldest first), ``features`` (what the network makes of one observation, see
   :func:`frame_features`), ``net_arch`` (hidden layer widths), ``activation`` (``"tanh"`` or
@@ -12,7 +12,10 @@ layers that give the action mean, and the log standard deviation) as a policy fi
   shield of :mod:`controllers.safety`), ``action`` (``low``/``high`` the mean is clipped
   to; the env scales [-1, 1] to speeds itself; ``max_speed``, optional, default 0.6, the
   training env's ``robot.max_speed`` [m/s]: the speed the shield takes a forward command
-  of 1 to mean), ``weights_sha256`` (of the ``.npz``) and
+  of 1 to mean), ``perception`` (the keyword arguments of
+  :class:`perception.wrapper.PerceptionObservation` the policy was trained behind, so that
+  it is evaluated behind the same; versions 1 and 2 predate the key and were trained behind
+  :data:`LEGACY_PERCEPTION`), ``weights_sha256`` (of the ``.npz``) and
   ``training`` (command, wall time, measured figures, the configuration).
 * ``NAME.npz``, the arrays, loaded with ``allow_pickle=False``: ``obs_scale`` (65 factors one
   raw observation is multiplied by, the same the training applied), ``w0, b0, w1, b1, ...``
@@ -40,8 +43,12 @@ from controllers.safety import MAX_SPEED, shield_actions
 from fjoin_env import observation as O
 
 FORMAT = "fjoin-ppo-mlp"
-VERSION = 2
-READABLE_VERSIONS = (1, 2)  # version 1: one raw frame, no "frame_stack" or "features" keys
+VERSION = 3
+# version 1: one raw frame, no "frame_stack" or "features" keys; 1 and 2: no "perception"
+READABLE_VERSIONS = (1, 2, 3)
+# What perception kept before the wrapper had the option, so what policy files of versions 1
+# and 2 were trained behind: members of the target group forgotten after 30 s out of view.
+LEGACY_PERCEPTION: dict[str, float | None] = {"member_out_of_view_s": 30.0}
 ACTIVATIONS = ("tanh", "relu")
 FEATURES = ("raw", "polar")
 ACTION_SIZE = 2
@@ -164,6 +171,9 @@ class NumpyMlpPolicy:
     ``shield`` the action passes :func:`controllers.safety.shield_actions` last (a forward
     command that would run into someone seen becomes zero), which reads a forward command of
     1 as ``max_speed`` [m/s]: the ``robot.max_speed`` of the env the policy drives.
+    ``perception`` holds the keyword arguments of
+    :class:`perception.wrapper.PerceptionObservation` it was trained behind: run it on
+    perception built with them (``fjoin evaluate`` does).
     """
 
     def __init__(
@@ -180,6 +190,7 @@ class NumpyMlpPolicy:
         features: str = "raw",
         shield: bool = False,
         max_speed: float = MAX_SPEED,
+        perception: dict[str, float | None] | None = None,
     ) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {activation!r}; choose one of {ACTIVATIONS}")
@@ -189,6 +200,7 @@ class NumpyMlpPolicy:
         self.features = features
         self.shield = bool(shield)
         self.max_speed = _check_max_speed(max_speed)
+        self.perception = _check_perception(perception or {})
         self.weights = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in weights]
         self.log_std = np.asarray(log_std, np.float64)
         self.obs_scale = np.asarray(obs_scale, np.float64)
@@ -254,6 +266,17 @@ def _check_max_speed(max_speed: Any) -> float:
     if not (np.isfinite(max_speed) and max_speed > 0.0):
         raise PolicyFileError(f"max_speed must be a positive speed [m/s], got {max_speed!r}")
     return float(max_speed)
+
+
+def _check_perception(perception: Any) -> dict[str, float | None]:
+    # The shape only: perception.wrapper.check_options checks names and values where the
+    # wrapper is built (importing perception here would make loading a policy slow).
+    if not isinstance(perception, dict) or not all(isinstance(k, str) for k in perception):
+        raise PolicyFileError(f"perception must be an object of options, got {perception!r}")
+    for name, value in perception.items():
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            raise PolicyFileError(f"perception option {name} must be a number, got {value!r}")
+    return {k: None if v is None else float(v) for k, v in perception.items()}
 
 
 def _check_frame_stack(frame_stack: Any) -> None:
@@ -362,6 +385,11 @@ def load_policy(
         speed = trained_speed if max_speed is None else _check_max_speed(max_speed)
     except PolicyFileError as err:
         raise PolicyFileError(f"{header_path}: {err}") from None
+    perception = header.get("perception", LEGACY_PERCEPTION if header["version"] < 3 else {})
+    try:
+        perception = _check_perception(perception)
+    except PolicyFileError as err:
+        raise PolicyFileError(f"{header_path}: {err}") from None
     if not isinstance(header.get("weights_sha256"), str):
         raise PolicyFileError(
             f"{header_path} has no weights_sha256 (the checksum of {arrays_path.name})"
@@ -404,6 +432,7 @@ def load_policy(
         features=features,
         shield=trained_shield if shield is None else bool(shield),
         max_speed=speed,
+        perception=perception,
     )
 
 
@@ -418,11 +447,14 @@ def save_policy(
     features: str = "raw",
     shield: bool = False,
     max_speed: float = MAX_SPEED,
+    perception: dict[str, float | None] | None = None,
 ) -> tuple[Path, Path]:
     """Write a policy pair; returns (header, arrays) paths. Float32 keeps it small.
     ``shield``: the policy runs behind :mod:`controllers.safety`'s shield by default;
-    ``max_speed``: the training env's ``robot.max_speed`` [m/s]."""
+    ``max_speed``: the training env's ``robot.max_speed`` [m/s]; ``perception``: the
+    keyword arguments of the perception wrapper it was trained behind (none: its defaults)."""
     header_path, arrays_path = _pair(Path(path))
+    perception = _check_perception(perception or {})
     _check_frame_stack(frame_stack)
     _check_features(features)
     max_speed = _check_max_speed(max_speed)
@@ -457,6 +489,7 @@ def save_policy(
             "meaning": "forward and turn commands; the env scales them to its speed limits",
             "max_speed": max_speed,
         },
+        "perception": perception,
         "weights_sha256": hashlib.sha256(arrays_path.read_bytes()).hexdigest(),
         "training": training,
     }

@@ -12,7 +12,10 @@ keeps a *map* in the odometry frame (the env's ``odometry``: the robot's start p
   ``match_gate``) and blended in (``blend``); unmatched estimates start tracks. A track the
   camera looks at but no longer finds for ``forget_s`` is dropped (``member_forget_s`` for
   members of the target group, who stand still); out of view it is kept (the robot may be
-  turning or backing toward that person) for ``OUT_OF_VIEW_FORGET_S``.
+  turning or backing toward that person) for ``OUT_OF_VIEW_FORGET_S``, and a member of the
+  target group for ``member_out_of_view_s`` (default ``None``: as long as it stays out of
+  view; forgotten after 30 s, a circle member was driven into, seed 13004). A PPO policy
+  records the options it was trained with (:func:`check_options`).
 * **Groups** come from the world-frame group detector run on all tracks, so members seen
   from earlier viewpoints still count, except people walking (a track that moved faster than
   ``WALKING_SPEED`` over its last ``SPEED_WINDOW_S``: a conversation stands still, and a
@@ -33,6 +36,7 @@ it was seen; its "spot known" slot is 0 until a group has been found.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, cast
 
@@ -106,6 +110,44 @@ def _instances_of_poses(instances: np.ndarray, poses: list) -> np.ndarray:
     return np.unique(np.array(labels, dtype=instances.dtype))
 
 
+# The keyword arguments of PerceptionObservation that are plain numbers: what a policy file
+# or a PPO config records of the perception it was trained on. None: may be None.
+OPTIONS: dict[str, bool] = {
+    "match_gate": False,
+    "blend": False,
+    "forget_s": False,
+    "member_forget_s": False,
+    "obstacle_memory_s": False,
+    "member_out_of_view_s": True,
+}
+
+
+def check_options(options: Mapping[str, Any]) -> dict[str, float | None]:
+    """``options`` as keyword arguments of :class:`PerceptionObservation`, checked: an
+    unknown name, or a value that is not a finite number >= 0 (``blend`` at most 1; ``None``
+    where :data:`OPTIONS` allows it), is a ``ValueError`` naming it."""
+    if not isinstance(options, Mapping):
+        raise ValueError(f"perception options must be a mapping, got {type(options).__name__}")
+    unknown = sorted(set(options) - set(OPTIONS))
+    if unknown:
+        raise ValueError(
+            f"unknown perception option(s) {', '.join(map(repr, unknown))}; known: "
+            f"{', '.join(OPTIONS)}"
+        )
+    checked: dict[str, float | None] = {}
+    for name, value in options.items():
+        if value is None and OPTIONS[name]:
+            checked[name] = None
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"perception option {name} must be a number, got {value!r}")
+        if not math.isfinite(value) or value < 0 or (name == "blend" and value > 1):
+            bound = "in [0, 1]" if name == "blend" else "finite and >= 0"
+            raise ValueError(f"perception option {name} must be {bound}, got {value!r}")
+        checked[name] = float(value)
+    return checked
+
+
 @dataclass
 class Track:
     """A person in the odometry frame."""
@@ -143,8 +185,19 @@ class PerceptionObservation(gym.Wrapper):
         member_forget_s: float = 30.0,
         obstacle_memory_s: float = 4.0,
         group_params: GroupParams | None = None,
+        member_out_of_view_s: float | None = None,
     ) -> None:
         super().__init__(env)
+        check_options(
+            {
+                "match_gate": match_gate,
+                "blend": blend,
+                "forget_s": forget_s,
+                "member_forget_s": member_forget_s,
+                "obstacle_memory_s": obstacle_memory_s,
+                "member_out_of_view_s": member_out_of_view_s,
+            }
+        )
         base = cast("JoinEnv", env.unwrapped)
         if getattr(base, "observation_mode", None) != "ego":
             raise ValueError("PerceptionObservation wraps fjoin/Join-v0 with observation='ego'")
@@ -163,6 +216,7 @@ class PerceptionObservation(gym.Wrapper):
         self.forget_s = forget_s
         self.member_forget_s = member_forget_s
         self.obstacle_memory_s = obstacle_memory_s
+        self.member_out_of_view_s = member_out_of_view_s
         self.group_params = group_params or GroupParams()
         self.observation_space = O.vector_space(self.max_range)
         self.rng = np.random.default_rng(0)
@@ -287,7 +341,7 @@ class PerceptionObservation(gym.Wrapper):
             # Only looking where someone was and not finding them says they left: someone
             # behind the robot is kept (it may be about to drive into them).
             limit = self.member_forget_s if t.member else self.forget_s
-            if t.missed > limit or self.time_s - t.last_seen > OUT_OF_VIEW_FORGET_S:
+            if t.missed > limit or self.time_s - t.last_seen > self._out_of_view_limit(t):
                 continue
             # Two tracks closer than two people can stand are one person seen twice.
             twin = next(
@@ -299,6 +353,14 @@ class PerceptionObservation(gym.Wrapper):
                 keep[keep.index(twin)] = k
         self.target_members = {keep.index(k) for k in self.target_members if k in keep}
         self.tracks = [self.tracks[k] for k in keep]
+
+    def _out_of_view_limit(self, track: Track) -> float:
+        """How long [s] ``track`` is kept while the camera does not look at it."""
+        if not track.member:
+            return OUT_OF_VIEW_FORGET_S
+        # Members stand in their conversation: one out of view is still there however long
+        # the robot has looked elsewhere (unless the options say otherwise).
+        return math.inf if self.member_out_of_view_s is None else self.member_out_of_view_s
 
     def _in_view(self, xy: np.ndarray, pose: tuple[float, float, float], frame: Any) -> bool:
         """Whether the camera should see someone standing at ``xy``: in its field of view,

@@ -187,6 +187,59 @@ def test_version_1_files_still_load(policy_file):
     assert action.shape == (2,) and state is None
 
 
+def test_the_perception_a_policy_was_trained_behind_travels_with_it(tmp_path, policy_file):
+    from controllers.ppo import LEGACY_PERCEPTION
+
+    header, _ = policy_file
+    assert load_policy(header).perception == {}  # saved without: the wrapper's defaults
+    rng = np.random.default_rng(2)
+    kept, _ = save_policy(
+        tmp_path / "q.json",
+        random_weights(rng, [8], 1, "raw"),
+        np.full(2, -1.0),
+        observation_scale(),
+        "tanh",
+        {},
+        perception={"member_out_of_view_s": 30, "forget_s": None},
+    )
+    assert load_policy(kept).perception == {"member_out_of_view_s": 30.0, "forget_s": None}
+    # Versions 1 and 2 predate the key: they were trained behind the 30 s rule.
+    data = json.loads(header.read_text())
+    data["version"] = 2
+    del data["perception"]
+    header.write_text(json.dumps(data))
+    assert load_policy(header).perception == LEGACY_PERCEPTION
+    for bad, message in (([30], "must be an object"), ({"forget_s": "3"}, "must be a number")):
+        data["version"], data["perception"] = 3, bad
+        header.write_text(json.dumps(data))
+        with pytest.raises(PolicyFileError, match=message):
+            load_policy(header)
+
+
+def test_evaluation_runs_a_policy_behind_the_perception_it_was_trained_behind(tmp_path):
+    from controllers.ppo import LEGACY_PERCEPTION
+    from train.evaluate import _EpisodeRunner
+
+    runner = _EpisodeRunner("ppo", None, None)  # the shipped policy, a version 2 file
+    assert runner.perception == LEGACY_PERCEPTION
+    runner.run("triangle", seed=0)
+    wrapper = runner.envs[("triangle", False)].env
+    assert wrapper.member_out_of_view_s == 30.0
+    assert _EpisodeRunner("scripted", None, None).perception is None
+    rng = np.random.default_rng(3)
+    odd, _ = save_policy(
+        tmp_path / "odd.json",
+        random_weights(rng, [8], 1, "raw"),
+        np.full(2, -1.0),
+        observation_scale(),
+        "tanh",
+        {},
+        perception={"forget": 3.0},
+    )
+    with pytest.raises(ValueError, match="odd.json: unknown perception option.*'forget'"):
+        _EpisodeRunner("ppo", odd, None)
+
+
 def test_corrupt_or_replaced_arrays(policy_file):
     header, arrays = policy_file
     raw = bytearray(arrays.read_bytes())
@@ -471,6 +524,13 @@ def test_config_rejects_unknown_keys_and_bad_values(tmp_path):
         ppo_train.check_config(tiny_config(observation="camera"))
     with pytest.raises(ValueError, match="frame_stack"):
         ppo_train.check_config(tiny_config(frame_stack=0))
+    # The wrapper's options merge over the defaults and are checked as the wrapper takes them.
+    path.write_text(json.dumps({"perception": {"forget_s": 2.0}}))
+    config = ppo_train.load_config(path)
+    assert config["perception"] == {"member_out_of_view_s": 30.0, "forget_s": 2.0}
+    ppo_train.check_config(config)
+    with pytest.raises(ValueError, match="config perception: unknown perception option"):
+        ppo_train.check_config(tiny_config(perception={"forget": 2.0}))
 
 
 def test_shipped_config_keeps_clear_of_evaluation_seeds():

@@ -155,3 +155,59 @@ def test_someone_walking_past_is_not_taken_into_the_group():
         env.target_center, env.target_members = None, set()
         group = env._target_group()
         assert group is not None and set(group["members"]) == expected, speed
+
+
+def _members_left_behind(**options):
+    """Tracks after one step with a member of the target group and a passer-by behind the
+    robot (the odometry frame's -x), both last seen more than OUT_OF_VIEW_FORGET_S ago."""
+    from perception.wrapper import CONFIRM_SEEN, OUT_OF_VIEW_FORGET_S, Track
+
+    env = PerceptionObservation(
+        JoinEnv(
+            observation="ego",
+            config={"scene": {"outliers": [0, 0], "clutter": [0, 0], "formations": ["L-shaped"]}},
+        ),
+        **options,
+    )
+    env.reset(seed=0)
+    long_ago = env.time_s - OUT_OF_VIEW_FORGET_S - 1.0
+    member = Track(np.array([-3.0, 0.5]), 0.0, 0.9, long_ago, seen=CONFIRM_SEEN + 5)
+    member.member = True
+    stranger = Track(np.array([-3.0, -1.5]), 0.0, 0.9, long_ago, seen=CONFIRM_SEEN + 5)
+    env.tracks = [member, stranger]
+    env.step(np.zeros(2, dtype=np.float32))
+    member_kept = any(t.member and np.hypot(*(t.xy - [-3.0, 0.5])) < 1e-9 for t in env.tracks)
+    stranger_kept = any(np.hypot(*(t.xy - [-3.0, -1.5])) < 1e-9 for t in env.tracks)
+    return member_kept, stranger_kept
+
+
+def test_a_member_out_of_view_is_kept_however_long():
+    # Forgotten after 30 s out of view, a circle member was driven into (seed 13004).
+    assert _members_left_behind() == (True, False)
+
+
+def test_how_long_members_are_kept_out_of_view_is_an_option():
+    # What the shipped PPO policy was trained behind: members forgotten like anyone else.
+    assert _members_left_behind(member_out_of_view_s=30.0) == (False, False)
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"forget": 3.0}, "unknown perception option.*'forget'"),
+        ({"forget_s": -1.0}, "forget_s must be finite and >= 0"),
+        ({"blend": 1.5}, r"blend must be in \[0, 1\]"),
+        ({"match_gate": None}, "match_gate must be a number"),
+        ({"member_forget_s": "30"}, "member_forget_s must be a number"),
+        ({"obstacle_memory_s": float("nan")}, "obstacle_memory_s must be finite"),
+    ],
+)
+def test_bad_wrapper_options_are_named(options, message):
+    from perception.wrapper import check_options
+
+    with pytest.raises(ValueError, match=message):
+        check_options(options)
+    assert check_options({"member_out_of_view_s": None, "forget_s": 2}) == {
+        "member_out_of_view_s": None,
+        "forget_s": 2.0,
+    }

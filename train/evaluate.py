@@ -83,8 +83,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
-def make_env(controller: str, formation: str, render: bool = False) -> Any:
-    """The env (wrapped for perception where the controller needs it) for one formation."""
+def make_env(
+    controller: str,
+    formation: str,
+    render: bool = False,
+    perception: dict[str, Any] | None = None,
+) -> Any:
+    """The env (wrapped for perception where the controller needs it) for one formation;
+    ``perception``: keyword arguments of the perception wrapper (a policy's own, for ppo)."""
     from gymnasium.wrappers import TimeLimit
 
     from fjoin_env.env import JoinEnv
@@ -94,7 +100,9 @@ def make_env(controller: str, formation: str, render: bool = False) -> Any:
     if controller in ("scripted", "ppo"):
         from perception.wrapper import PerceptionObservation
 
-        return TimeLimit(PerceptionObservation(JoinEnv(mode, "ego", config)), 600)
+        return TimeLimit(
+            PerceptionObservation(JoinEnv(mode, "ego", config), **(perception or {})), 600
+        )
     return TimeLimit(JoinEnv(mode, "oracle", config), 600)
 
 
@@ -245,12 +253,23 @@ class _EpisodeRunner:
     def __init__(self, controller: str, policy: Path | None, shield: bool | None) -> None:
         self.controller = controller
         self.agent = make_controller(controller, policy, shield)
+        # A policy runs on the perception it was trained behind (its file says which).
+        self.perception = getattr(self.agent, "perception", None)
+        if self.perception:
+            from perception.wrapper import check_options
+
+            try:
+                check_options(self.perception)
+            except ValueError as err:
+                raise ValueError(f"policy {policy or 'shipped'}: {err}") from None
         self.envs: dict[tuple[str, bool], Any] = {}
 
     def run(self, formation: str, seed: int, record: bool = False) -> dict[str, Any]:
         key = (formation, record)
         if key not in self.envs:
-            self.envs[key] = make_env(self.controller, formation, render=record)
+            self.envs[key] = make_env(
+                self.controller, formation, render=record, perception=self.perception
+            )
         return run_episode(self.envs[key], self.agent, seed, record=record)
 
 

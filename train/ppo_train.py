@@ -94,6 +94,12 @@ def _merge(base: dict[str, Any], override: dict[str, Any], where: str) -> dict[s
         name = f"{where}.{key}" if where else key
         if key == "env_config":
             out[key] = value  # checked by the env's own merge_config
+        elif key == "perception" and not where:
+            if not isinstance(value, dict):
+                raise ValueError(
+                    f"PPO config key {name!r} takes a dict, got {type(value).__name__}"
+                )
+            out[key] = {**out[key], **value}  # checked by check_config, as the wrapper takes it
         elif key not in out:
             raise KeyError(f"unknown PPO config key {name!r}; known: {', '.join(sorted(out))}")
         elif isinstance(out[key], dict) and key != "_doc":
@@ -110,6 +116,7 @@ def _merge(base: dict[str, Any], override: dict[str, Any], where: str) -> dict[s
 def check_config(config: dict[str, Any]) -> None:
     """Raise a ``ValueError`` naming the first setting that cannot work."""
     from controllers.ppo import ACTIVATIONS, FEATURES
+    from perception.wrapper import check_options
 
     if config["observation"] not in OBSERVATIONS:
         raise ValueError(
@@ -121,6 +128,10 @@ def check_config(config: dict[str, Any]) -> None:
         raise ValueError(
             f"config activation must be one of {ACTIVATIONS}, got {config['activation']!r}"
         )
+    try:
+        check_options(config["perception"])
+    except ValueError as err:
+        raise ValueError(f"config perception: {err}") from None
     if config["shield"] not in SHIELD_MODES:
         raise ValueError(f"config shield must be one of {SHIELD_MODES}, got {config['shield']!r}")
     if config["vec_env"] not in ("dummy", "subproc"):
@@ -191,7 +202,9 @@ def make_base_env(config: dict[str, Any]) -> gym.Env:
     if config["observation"] == "perception":
         from perception.wrapper import PerceptionObservation
 
-        env: gym.Env = PerceptionObservation(JoinEnv(None, "ego", env_config))
+        env: gym.Env = PerceptionObservation(
+            JoinEnv(None, "ego", env_config), **config["perception"]
+        )
     else:
         env = JoinEnv(None, "oracle", env_config)
     return TimeLimit(SuccessFlag(env), EPISODE_STEPS)
@@ -936,6 +949,7 @@ def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict
         features=config["features"],
         shield=config["shield"] != "off",
         max_speed=robot_limits(config)["max_speed"],
+        perception=config["perception"],
     )
     report["policy"] = {
         "header": str(header),
