@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import numbers
 from pathlib import Path
 from typing import Any
 
@@ -274,7 +275,7 @@ def _check_perception(perception: Any) -> dict[str, float | None]:
     if not isinstance(perception, dict) or not all(isinstance(k, str) for k in perception):
         raise PolicyFileError(f"perception must be an object of options, got {perception!r}")
     for name, value in perception.items():
-        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)):
             raise PolicyFileError(f"perception option {name} must be a number, got {value!r}")
     return {k: None if v is None else float(v) for k, v in perception.items()}
 

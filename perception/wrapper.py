@@ -36,6 +36,7 @@ it was seen; its "spot known" slot is 0 until a group has been found.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, cast
@@ -139,12 +140,13 @@ def check_options(options: Mapping[str, Any]) -> dict[str, float | None]:
         if value is None and OPTIONS[name]:
             checked[name] = None
             continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise ValueError(f"perception option {name} must be a number, got {value!r}")
-        if not math.isfinite(value) or value < 0 or (name == "blend" and value > 1):
+        number = float(value)
+        if not math.isfinite(number) or number < 0 or (name == "blend" and number > 1):
             bound = "in [0, 1]" if name == "blend" else "finite and >= 0"
             raise ValueError(f"perception option {name} must be {bound}, got {value!r}")
-        checked[name] = float(value)
+        checked[name] = number
     return checked
 
 

@@ -207,7 +207,10 @@ def test_bad_wrapper_options_are_named(options, message):
 
     with pytest.raises(ValueError, match=message):
         check_options(options)
-    assert check_options({"member_out_of_view_s": None, "forget_s": 2}) == {
+    assert check_options(
+        {"member_out_of_view_s": None, "forget_s": 2, "blend": np.float32(0.5)}
+    ) == {
         "member_out_of_view_s": None,
         "forget_s": 2.0,
+        "blend": 0.5,
     }
