@@ -216,17 +216,29 @@ def test_the_perception_a_policy_was_trained_behind_travels_with_it(tmp_path, po
             load_policy(header)
 
 
-def test_evaluation_runs_a_policy_behind_the_perception_it_was_trained_behind(tmp_path):
-    from controllers.ppo import LEGACY_PERCEPTION
-    from train.evaluate import _EpisodeRunner
+def test_evaluation_runs_a_policy_behind_the_perception_it_was_trained_behind(
+    tmp_path, monkeypatch
+):
+    from train import evaluate
 
-    runner = _EpisodeRunner("ppo", None, None)  # the shipped policy, a version 2 file
-    assert runner.perception == LEGACY_PERCEPTION
-    runner.run("triangle", seed=0)
-    wrapper = runner.envs[("triangle", False)].env
-    assert wrapper.member_out_of_view_s == 30.0
-    assert _EpisodeRunner("scripted", None, None).perception is None
+    monkeypatch.setattr(evaluate, "run_episode", lambda env, agent, seed, record=False: {})
     rng = np.random.default_rng(3)
+    for options, kept_s in (({"member_out_of_view_s": 30.0}, 30.0), ({}, None)):
+        path, _ = save_policy(
+            tmp_path / "p30.json",
+            random_weights(rng, [8], 1, "raw"),
+            np.full(2, -1.0),
+            observation_scale(),
+            "tanh",
+            {},
+            perception=options,
+        )
+        runner = evaluate._EpisodeRunner("ppo", path, None)
+        runner.run("triangle", seed=0)  # builds the env (the episode itself is stubbed out)
+        assert runner.envs[("triangle", False)].env.member_out_of_view_s == kept_s
+    shipped = evaluate._EpisodeRunner("ppo", None, None)
+    assert shipped.perception == ppo_train.load_config()["perception"]  # trained by default
+    assert evaluate._EpisodeRunner("scripted", None, None).perception is None
     odd, _ = save_policy(
         tmp_path / "odd.json",
         random_weights(rng, [8], 1, "raw"),
@@ -237,7 +249,7 @@ def test_evaluation_runs_a_policy_behind_the_perception_it_was_trained_behind(tm
         perception={"forget": 3.0},
     )
     with pytest.raises(ValueError, match="odd.json: unknown perception option.*'forget'"):
-        _EpisodeRunner("ppo", odd, None)
+        evaluate._EpisodeRunner("ppo", odd, None)
 
 
 def test_corrupt_or_replaced_arrays(policy_file):
@@ -527,7 +539,7 @@ def test_config_rejects_unknown_keys_and_bad_values(tmp_path):
     # The wrapper's options merge over the defaults and are checked as the wrapper takes them.
     path.write_text(json.dumps({"perception": {"forget_s": 2.0}}))
     config = ppo_train.load_config(path)
-    assert config["perception"] == {"member_out_of_view_s": 30.0, "forget_s": 2.0}
+    assert config["perception"] == {"member_out_of_view_s": None, "forget_s": 2.0}
     ppo_train.check_config(config)
     with pytest.raises(ValueError, match="config perception: unknown perception option"):
         ppo_train.check_config(tiny_config(perception={"forget": 2.0}))
