@@ -47,8 +47,9 @@ FORMAT = "fjoin-ppo-mlp"
 VERSION = 3
 # version 1: one raw frame, no "frame_stack" or "features" keys; 1 and 2: no "perception"
 READABLE_VERSIONS = (1, 2, 3)
-# What perception kept before the wrapper had the option, so what policy files of versions 1
-# and 2 were trained behind: members of the target group forgotten after 30 s out of view.
+# The wrapper option in which the perception policy files of versions 1 and 2 were trained
+# behind differs from today's defaults: members of the target group forgotten after 30 s out
+# of view. (Perception has changed in other ways since, which no option brings back.)
 LEGACY_PERCEPTION: dict[str, float | None] = {"member_out_of_view_s": 30.0}
 ACTIVATIONS = ("tanh", "relu")
 FEATURES = ("raw", "polar")
@@ -270,14 +271,24 @@ def _check_max_speed(max_speed: Any) -> float:
 
 
 def _check_perception(perception: Any) -> dict[str, float | None]:
-    # The shape only: perception.wrapper.check_options checks names and values where the
+    # Shape and values: the names are checked by perception.wrapper.check_options where the
     # wrapper is built (importing perception here would make loading a policy slow).
     if not isinstance(perception, dict) or not all(isinstance(k, str) for k in perception):
         raise PolicyFileError(f"perception must be an object of options, got {perception!r}")
+    checked: dict[str, float | None] = {}
     for name, value in perception.items():
-        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)):
+        if value is None:
+            checked[name] = None
+            continue
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise PolicyFileError(f"perception option {name} must be a number, got {value!r}")
-    return {k: None if v is None else float(v) for k, v in perception.items()}
+        number = float(value)
+        if not (np.isfinite(number) and number >= 0):
+            raise PolicyFileError(
+                f"perception option {name} must be finite and >= 0, got {value!r}"
+            )
+        checked[name] = number
+    return checked
 
 
 def _check_frame_stack(frame_stack: Any) -> None:
@@ -386,7 +397,11 @@ def load_policy(
         speed = trained_speed if max_speed is None else _check_max_speed(max_speed)
     except PolicyFileError as err:
         raise PolicyFileError(f"{header_path}: {err}") from None
-    perception = header.get("perception", LEGACY_PERCEPTION if header["version"] < 3 else {})
+    if header["version"] >= 3 and "perception" not in header:
+        raise PolicyFileError(
+            f"{header_path} lacks 'perception' (the perception options it was trained behind)"
+        )
+    perception = header.get("perception", LEGACY_PERCEPTION)
     try:
         perception = _check_perception(perception)
     except PolicyFileError as err:
@@ -453,9 +468,16 @@ def save_policy(
     """Write a policy pair; returns (header, arrays) paths. Float32 keeps it small.
     ``shield``: the policy runs behind :mod:`controllers.safety`'s shield by default;
     ``max_speed``: the training env's ``robot.max_speed`` [m/s]; ``perception``: the
-    keyword arguments of the perception wrapper it was trained behind (none: its defaults)."""
+    options of the perception wrapper it was trained behind, best all of them
+    (:func:`perception.wrapper.resolved_options`; none: evaluated behind the defaults of the
+    day). Unknown options and bad values are refused here, not when the policy is run."""
+    from perception.wrapper import check_options
+
     header_path, arrays_path = _pair(Path(path))
-    perception = _check_perception(perception or {})
+    try:
+        perception = _check_perception(check_options(perception or {}))
+    except ValueError as err:
+        raise PolicyFileError(str(err)) from None
     _check_frame_stack(frame_stack)
     _check_features(features)
     max_speed = _check_max_speed(max_speed)

@@ -14,8 +14,9 @@ keeps a *map* in the odometry frame (the env's ``odometry``: the robot's start p
   members of the target group, who stand still); out of view it is kept (the robot may be
   turning or backing toward that person) for ``OUT_OF_VIEW_FORGET_S``, and a member of the
   target group for ``member_out_of_view_s`` (default ``None``: as long as it stays out of
-  view; forgotten after 30 s, a circle member was driven into, seed 13004). A PPO policy
-  records the options it was trained with (:func:`check_options`).
+  view; with the former rule, forgotten after 30 s like anyone else, a circle member was
+  driven into at seed 13004). A PPO policy file records the options it was trained behind
+  (:func:`resolved_options`).
 * **Groups** come from the world-frame group detector run on all tracks, so members seen
   from earlier viewpoints still count, except people walking (a track that moved faster than
   ``WALKING_SPEED`` over its last ``SPEED_WINDOW_S``: a conversation stands still, and a
@@ -35,6 +36,7 @@ it was seen; its "spot known" slot is 0 until a group has been found.
 
 from __future__ import annotations
 
+import inspect
 import math
 import numbers
 from collections.abc import Mapping
@@ -148,6 +150,14 @@ def check_options(options: Mapping[str, Any]) -> dict[str, float | None]:
             raise ValueError(f"perception option {name} must be {bound}, got {value!r}")
         checked[name] = number
     return checked
+
+
+def resolved_options(options: Mapping[str, Any] | None = None) -> dict[str, float | None]:
+    """Every option of :data:`OPTIONS`: ``options`` (checked) over the wrapper's defaults, so
+    that a record of the perception a policy was trained behind does not depend on what the
+    defaults are when it is read."""
+    parameters = inspect.signature(PerceptionObservation.__init__).parameters
+    return {**{name: parameters[name].default for name in OPTIONS}, **check_options(options or {})}
 
 
 @dataclass

@@ -241,3 +241,14 @@ def test_perceive_reads_a_pose_file_as_the_perceiver_does(tmp_path, capsys):
     with pytest.raises(SystemExit):  # one camera model or the other
         main(["perceive", str(bare), "--hfov-deg", "60", "--intrinsics", "1", "1", "1", "1"])
     assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_evaluate_reports_the_perception_it_ran_behind():
+    from perception.wrapper import OPTIONS, resolved_options
+    from train.evaluate import evaluate
+
+    report, _, _ = evaluate("scripted", episodes=1, seed=0, show_progress=False)
+    assert report["perception"] == resolved_options() and set(report["perception"]) == set(OPTIONS)
+    assert report["perception"]["member_out_of_view_s"] is None
+    oracle, _, _ = evaluate("oracle", episodes=1, seed=0, show_progress=False)
+    assert "perception" not in oracle  # ground truth: no perception to run behind

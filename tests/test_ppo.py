@@ -200,20 +200,40 @@ def test_the_perception_a_policy_was_trained_behind_travels_with_it(tmp_path, po
         observation_scale(),
         "tanh",
         {},
-        perception={"member_out_of_view_s": 30, "forget_s": None},
+        perception={"member_out_of_view_s": None, "forget_s": 2},
     )
-    assert load_policy(kept).perception == {"member_out_of_view_s": 30.0, "forget_s": None}
+    assert load_policy(kept).perception == {"member_out_of_view_s": None, "forget_s": 2.0}
     # Versions 1 and 2 predate the key: they were trained behind the 30 s rule.
     data = json.loads(header.read_text())
     data["version"] = 2
     del data["perception"]
     header.write_text(json.dumps(data))
     assert load_policy(header).perception == LEGACY_PERCEPTION
-    for bad, message in (([30], "must be an object"), ({"forget_s": "3"}, "must be a number")):
-        data["version"], data["perception"] = 3, bad
+    data["version"] = 3
+    header.write_text(json.dumps(data))
+    with pytest.raises(PolicyFileError, match="lacks 'perception'"):
+        load_policy(header)
+    for bad, message in (
+        ([30], "must be an object"),
+        ({"forget_s": "3"}, "must be a number"),
+        ({"forget_s": float("inf")}, "must be finite"),  # JSON's Infinity
+    ):
+        data["perception"] = bad
         header.write_text(json.dumps(data))
         with pytest.raises(PolicyFileError, match=message):
             load_policy(header)
+    # What the wrapper would refuse is refused when the policy is written, not when it runs.
+    for bad, message in (({"forget": 3.0}, "unknown perception option"), ({"blend": 2}, "blend")):
+        with pytest.raises(PolicyFileError, match=message):
+            save_policy(
+                tmp_path / "r.json",
+                random_weights(rng, [8], 1, "raw"),
+                np.full(2, -1.0),
+                observation_scale(),
+                "tanh",
+                {},
+                perception=bad,
+            )
 
 
 def test_evaluation_runs_a_policy_behind_the_perception_it_was_trained_behind(
@@ -236,18 +256,17 @@ def test_evaluation_runs_a_policy_behind_the_perception_it_was_trained_behind(
         runner = evaluate._EpisodeRunner("ppo", path, None)
         runner.run("triangle", seed=0)  # builds the env (the episode itself is stubbed out)
         assert runner.envs[("triangle", False)].env.member_out_of_view_s == kept_s
+    from perception.wrapper import resolved_options
+
+    # The shipped policy records every option, as the default config trains it.
     shipped = evaluate._EpisodeRunner("ppo", None, None)
-    assert shipped.perception == ppo_train.load_config()["perception"]  # trained by default
+    assert shipped.perception == resolved_options(ppo_train.load_config()["perception"])
     assert evaluate._EpisodeRunner("scripted", None, None).perception is None
-    odd, _ = save_policy(
-        tmp_path / "odd.json",
-        random_weights(rng, [8], 1, "raw"),
-        np.full(2, -1.0),
-        observation_scale(),
-        "tanh",
-        {},
-        perception={"forget": 3.0},
-    )
+    odd = tmp_path / "odd.json"
+    data = json.loads(path.read_text())
+    data["perception"] = {"forget": 3.0}  # edited by hand: save_policy refuses it
+    odd.write_text(json.dumps(data))
+    odd.with_suffix(".npz").write_bytes(path.with_suffix(".npz").read_bytes())
     with pytest.raises(ValueError, match="odd.json: unknown perception option.*'forget'"):
         evaluate._EpisodeRunner("ppo", odd, None)
 
@@ -612,6 +631,7 @@ def test_training_smoke_run(tmp_path):
     assert policy.frame_stack == ppo_train.load_config()["frame_stack"]
     assert policy.features == "polar"
     assert policy.shield is True  # the default config's shield "run": trained bare, run behind
+    assert policy.perception == {}  # trained on the oracle: no perception to record
     assert policy.header["training"]["ppo"]["timesteps"] == report["ppo"]["timesteps"]
     action, _ = policy.predict(np.zeros(O.SIZE, dtype=np.float32), deterministic=True)
     assert action.shape == (2,)

@@ -3,7 +3,9 @@
 Controllers: ``scripted`` (the socially aware controller on perception's estimates, through
 :class:`perception.wrapper.PerceptionObservation`), ``oracle`` (the same controller on ground
 truth: the upper bound), ``goto`` (the plain go-to-spot controller on ground truth) and
-``ppo`` (a trained policy on perception's estimates). Episodes cycle through every formation;
+``ppo`` (a trained policy on perception's estimates, behind the perception options its file
+records; the report's ``perception`` gives every option the run used). Episodes cycle
+through every formation;
 start positions are drawn all round the group (behind it and at the occluded 0-degree views
 included) with 0-3 outliers. Everything is seeded: the same command gives the same table.
 With ``--json`` the report also lists ``failed_episodes`` (index, seed, formation, whether it
@@ -38,6 +40,7 @@ MEDIAN_KEYS = {
 }
 MEAN_KEYS = {"personal_space_violations_mean": "personal_space_violations"}
 SHIELD_CHOICES = ("policy", "on", "off")
+PERCEIVING = ("scripted", "ppo")  # the controllers that drive on perception's estimates
 # The GIF is an overview of a few episodes: every GIF_STRIDE-th step at GIF_SCALE of the
 # render's size (full frames of every other step made 137 MB and took 55 s for three).
 GIF_STRIDE = 4
@@ -97,7 +100,7 @@ def make_env(
 
     config = {"scene": {"formations": [formation]}, "render": {"ego": render}}
     mode = "rgb_array" if render else None
-    if controller in ("scripted", "ppo"):
+    if controller in PERCEIVING:
         from perception.wrapper import PerceptionObservation
 
         return TimeLimit(
@@ -234,6 +237,7 @@ def evaluate(
     report = {
         "controller": controller,
         **({"shield": bool(runner.agent.shield)} if controller == "ppo" else {}),
+        **({"perception": runner.perception_options()} if controller in PERCEIVING else {}),
         "episodes": episodes,
         "seed": seed,
         "overall": summarise(everything),
@@ -256,13 +260,17 @@ class _EpisodeRunner:
         # A policy runs on the perception it was trained behind (its file says which).
         self.perception = getattr(self.agent, "perception", None)
         if self.perception:
-            from perception.wrapper import check_options
-
             try:
-                check_options(self.perception)
+                self.perception_options()
             except ValueError as err:
                 raise ValueError(f"policy {policy or 'shipped'}: {err}") from None
         self.envs: dict[tuple[str, bool], Any] = {}
+
+    def perception_options(self) -> dict[str, float | None]:
+        """Every option of the perception wrapper the episodes run behind."""
+        from perception.wrapper import resolved_options
+
+        return resolved_options(self.perception)
 
     def run(self, formation: str, seed: int, record: bool = False) -> dict[str, Any]:
         key = (formation, record)
@@ -341,6 +349,9 @@ def print_table(report: dict[str, Any]) -> None:
         "path_length_m_median": "path_m",
         "time_s_median": "time_s",
     }
+    if "perception" in report:
+        options = ", ".join(f"{k}={v}" for k, v in report["perception"].items())
+        print(f"perception: {options}")
     print(f"{'formation':<14}{'n':>4}" + "".join(f"{short[c]:>10}" for c in cols))
     rows = list(report["per_formation"].items()) + [("overall", report["overall"])]
     for name, stats in rows:

@@ -6,7 +6,9 @@ as :class:`perception.wrapper.PerceptionObservation` fills it from the ego camer
 sees the last ``frame_stack`` observations (gymnasium's ``FrameStackObservation``), because
 the controller it learns from keeps memory (which way round it goes, whether it has
 arrived), each as :func:`controllers.ppo.frame_features` (``features``: the scaled vector,
-plus the distance and bearing of what it locates). Every stage is configured in
+plus the distance and bearing of what it locates). On perception, the wrapper's options
+(config ``perception``, over its defaults) are written in full into the policy file, and
+``fjoin evaluate`` runs the policy behind the same. Every stage is configured in
 ``train/configs/ppo.json``:
 
 1. **Demonstrations.** The :class:`Teacher` (the scripted controller, its last centimetres
@@ -894,6 +896,7 @@ def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict
     from stable_baselines3.common.logger import configure
 
     from controllers.ppo import observation_scale, save_policy
+    from perception.wrapper import resolved_options
 
     check_config(config)
     started, cpu_started = time.perf_counter(), time.process_time()
@@ -949,7 +952,11 @@ def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict
         features=config["features"],
         shield=config["shield"] != "off",
         max_speed=robot_limits(config)["max_speed"],
-        perception=config["perception"],
+        # An oracle-trained policy never saw perception; one trained on it records all the
+        # options, not only those the config set.
+        perception=resolved_options(config["perception"])
+        if config["observation"] == "perception"
+        else {},
     )
     report["policy"] = {
         "header": str(header),
