@@ -55,7 +55,9 @@ def random_weights(
     ]
 
 
-def save_random(path: Path, frame_stack: int = 1, features: str = "raw") -> Path:
+def save_random(
+    path: Path, frame_stack: int = 1, features: str = "raw", perception: dict | None = None
+) -> Path:
     rng = np.random.default_rng(0)
     header, _ = save_policy(
         path,
@@ -66,6 +68,7 @@ def save_random(path: Path, frame_stack: int = 1, features: str = "raw") -> Path
         {"note": "test"},
         frame_stack=frame_stack,
         features=features,
+        perception=perception,
     )
     return header
 
@@ -192,15 +195,8 @@ def test_the_perception_a_policy_was_trained_behind_travels_with_it(tmp_path, po
 
     header, _ = policy_file
     assert load_policy(header).perception == {}  # saved without: the wrapper's defaults
-    rng = np.random.default_rng(2)
-    kept, _ = save_policy(
-        tmp_path / "q.json",
-        random_weights(rng, [8], 1, "raw"),
-        np.full(2, -1.0),
-        observation_scale(),
-        "tanh",
-        {},
-        perception={"member_out_of_view_s": None, "forget_s": 2},
+    kept = save_random(
+        tmp_path / "q.json", perception={"member_out_of_view_s": None, "forget_s": 2}
     )
     assert load_policy(kept).perception == {"member_out_of_view_s": None, "forget_s": 2.0}
     # Versions 1 and 2 predate the key: they were trained behind the 30 s rule.
@@ -225,15 +221,7 @@ def test_the_perception_a_policy_was_trained_behind_travels_with_it(tmp_path, po
     # What the wrapper would refuse is refused when the policy is written, not when it runs.
     for bad, message in (({"forget": 3.0}, "unknown perception option"), ({"blend": 2}, "blend")):
         with pytest.raises(PolicyFileError, match=message):
-            save_policy(
-                tmp_path / "r.json",
-                random_weights(rng, [8], 1, "raw"),
-                np.full(2, -1.0),
-                observation_scale(),
-                "tanh",
-                {},
-                perception=bad,
-            )
+            save_random(tmp_path / "r.json", perception=bad)
 
 
 def test_evaluation_runs_a_policy_behind_the_perception_it_was_trained_behind(
@@ -242,17 +230,8 @@ def test_evaluation_runs_a_policy_behind_the_perception_it_was_trained_behind(
     from train import evaluate
 
     monkeypatch.setattr(evaluate, "run_episode", lambda env, agent, seed, record=False: {})
-    rng = np.random.default_rng(3)
     for options, kept_s in (({"member_out_of_view_s": 30.0}, 30.0), ({}, None)):
-        path, _ = save_policy(
-            tmp_path / "p30.json",
-            random_weights(rng, [8], 1, "raw"),
-            np.full(2, -1.0),
-            observation_scale(),
-            "tanh",
-            {},
-            perception=options,
-        )
+        path = save_random(tmp_path / "p30.json", perception=options)
         runner = evaluate._EpisodeRunner("ppo", path, None)
         runner.run("triangle", seed=0)  # builds the env (the episode itself is stubbed out)
         assert runner.envs[("triangle", False)].env.member_out_of_view_s == kept_s
