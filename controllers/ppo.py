@@ -475,7 +475,7 @@ def save_policy(
 
     header_path, arrays_path = _pair(Path(path))
     try:
-        perception = _check_perception(check_options(perception or {}))
+        perception = check_options(perception or {})
     except ValueError as err:
         raise PolicyFileError(str(err)) from None
     _check_frame_stack(frame_stack)

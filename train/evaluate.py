@@ -237,7 +237,7 @@ def evaluate(
     report = {
         "controller": controller,
         **({"shield": bool(runner.agent.shield)} if controller == "ppo" else {}),
-        **({"perception": runner.perception_options()} if controller in PERCEIVING else {}),
+        **({"perception": runner.options} if runner.options is not None else {}),
         "episodes": episodes,
         "seed": seed,
         "overall": summarise(everything),
@@ -259,18 +259,16 @@ class _EpisodeRunner:
         self.agent = make_controller(controller, policy, shield)
         # A policy runs on the perception it was trained behind (its file says which).
         self.perception = getattr(self.agent, "perception", None)
-        if self.perception:
+        # Every option of the perception the episodes run behind, checked once, here.
+        self.options: dict[str, float | None] | None = None
+        if controller in PERCEIVING:
+            from perception.wrapper import resolved_options
+
             try:
-                self.perception_options()
+                self.options = resolved_options(self.perception)
             except ValueError as err:
                 raise ValueError(f"policy {policy or 'shipped'}: {err}") from None
         self.envs: dict[tuple[str, bool], Any] = {}
-
-    def perception_options(self) -> dict[str, float | None]:
-        """Every option of the perception wrapper the episodes run behind."""
-        from perception.wrapper import resolved_options
-
-        return resolved_options(self.perception)
 
     def run(self, formation: str, seed: int, record: bool = False) -> dict[str, Any]:
         key = (formation, record)
