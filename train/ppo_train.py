@@ -926,6 +926,7 @@ def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict
             report["validation"].append(trainer.validate(policy, "ppo end"))
     finally:
         trainer.runner.close()
+        trainer.logger.close()  # flushes and closes progress.csv and the TensorBoard events
     if trainer.best is not None:
         policy.load_state_dict(trainer.best["state_dict"])
         report["chosen"] = {"stage": trainer.best["stage"], **trainer.best["report"]}
