@@ -52,7 +52,7 @@ READABLE_VERSIONS = (1, 2, 3)
 # of view. (Perception has changed in other ways since, which no option brings back.)
 LEGACY_PERCEPTION: dict[str, float | None] = {"member_out_of_view_s": 30.0}
 ACTIVATIONS = ("tanh", "relu")
-FEATURES = ("raw", "polar")
+FEATURES = ("raw", "polar", "polar_handed")
 ACTION_SIZE = 2
 POLICY_DIR = Path(__file__).resolve().parent / "policies"
 DEFAULT_POLICY = POLICY_DIR / "ppo_join.json"
@@ -89,13 +89,18 @@ def _obstacle_slots() -> np.ndarray:
 
 
 def frame_size(features: str) -> int:
-    """Network inputs per observation: 65 (``"raw"``) or 95 (``"polar"``)."""
+    """Network inputs per observation: 65 (``"raw"``), 95 (``"polar"``) or 96
+    (``"polar_handed"``)."""
     _check_features(features)
-    return O.SIZE + (3 * N_POINTS if features == "polar" else 0)
+    polar = 3 * N_POINTS if features.startswith("polar") else 0
+    return O.SIZE + polar + (features == "polar_handed")
 
 
 def frame_features(
-    observations: np.ndarray, features: str, obs_scale: np.ndarray | None = None
+    observations: np.ndarray,
+    features: str,
+    obs_scale: np.ndarray | None = None,
+    handedness: float | np.ndarray = 1.0,
 ) -> np.ndarray:
     """What the network sees of raw observations ``(..., 65)``: ``(..., frame_size)``.
 
@@ -104,6 +109,12 @@ def frame_features(
     obstacle points their distance (times :data:`POSITION_SCALE`) and the cos and sin of
     their bearing from the robot, zero where absent. The controller being imitated steers by
     bearings and distances; handing them to the network spares it learning ``atan2``.
+    ``"polar_handed"``: the same, then ``handedness`` (a scalar, or one per observation):
+    1 for the world as it is, -1 for its mirror image, which only the imitation's mirrored
+    demonstrations are (``fjoin train ppo``, ``fit.mirror``). Where the world is its own
+    mirror image (nothing in view; someone straight ahead of the spot) the expert still
+    picks a way to turn, and the mirrored data the other: without this input the network
+    learns their mean, no turn at all, and stands still.
     """
     _check_features(features)
     obs = np.asarray(observations, dtype=np.float64)
@@ -133,7 +144,10 @@ def frame_features(
     polar = np.stack(
         [distance * POSITION_SCALE * on, x / safe * on, y / safe * on], axis=-1
     ).reshape(*obs.shape[:-1], 3 * N_POINTS)
-    return np.concatenate([scaled, polar], axis=-1)
+    if features == "polar":
+        return np.concatenate([scaled, polar], axis=-1)
+    hand = np.broadcast_to(np.asarray(handedness, dtype=np.float64), obs.shape[:-1])
+    return np.concatenate([scaled, polar, hand[..., None]], axis=-1)
 
 
 def stack_frames(

@@ -320,6 +320,17 @@ def test_polar_features_give_distance_and_bearing():
         frame_features(obs, "pixels")
 
 
+def test_handed_features_end_with_the_handedness():
+    obs = sample_observations(3)
+    polar = frame_features(obs, "polar")
+    handed = frame_features(obs, "polar_handed")
+    assert handed.shape == (3, frame_size("polar_handed")) == (3, 96)
+    np.testing.assert_array_equal(handed[:, :-1], polar)
+    np.testing.assert_array_equal(handed[:, -1], 1.0)  # the world as it is, by default
+    mixed = frame_features(obs, "polar_handed", handedness=np.array([1.0, -1.0, 1.0]))
+    np.testing.assert_array_equal(mixed[:, -1], [1.0, -1.0, 1.0])
+
+
 def test_stacking_policy_keeps_its_history_in_the_state(tmp_path):
     policy = load_policy(save_random(tmp_path / "p.json", frame_stack=3, features="polar"))
     assert policy.frame_stack == 3 and policy.obs_size == O.SIZE
@@ -342,7 +353,9 @@ def test_stacking_policy_keeps_its_history_in_the_state(tmp_path):
 
 # -- agreement with SB3 ----------------------------------------------------------------------
 @pytest.mark.parametrize("activation", ["tanh", "relu"])
-@pytest.mark.parametrize(("frame_stack", "features"), [(1, "raw"), (3, "polar")])
+@pytest.mark.parametrize(
+    ("frame_stack", "features"), [(1, "raw"), (3, "polar"), (2, "polar_handed")]
+)
 def test_numpy_inference_equals_sb3(activation, frame_stack, features):
     pytest.importorskip("stable_baselines3")
     import torch
@@ -371,7 +384,7 @@ def test_numpy_inference_equals_sb3(activation, frame_stack, features):
     np.testing.assert_allclose(np.array(got), expected, atol=1e-5)
 
 
-@pytest.mark.parametrize("features", ["raw", "polar"])
+@pytest.mark.parametrize("features", ["raw", "polar", "polar_handed"])
 def test_training_env_matches_the_policy_space(features):
     config = tiny_config(frame_stack=2, features=features)
     env = ppo_train.make_training_env(config)
@@ -458,6 +471,49 @@ def test_mirrored_demonstrations_double_the_data():
     np.testing.assert_allclose(arrays["actions"][3:], [[0.5, -0.2], [0.4, 0.1], [0.0, 0.0]])
     np.testing.assert_array_equal(arrays["history"][3:], [[3, 3], [3, 4], [4, 5]])
     np.testing.assert_allclose(arrays["returns"][3:], arrays["returns"][:3])
+    np.testing.assert_array_equal(arrays["handedness"], [1, 1, 1, -1, -1, -1])
+
+
+@pytest.mark.parametrize(("loss", "turn"), [("mse", 0.2), ("l1", 1.0)])
+def test_the_median_fit_turns_one_way_where_the_expert_turns_either(loss, turn):
+    """The same view, the expert turning left in 60 % of the steps and right in 40 % (what
+    its memory decided): the mean is a slow turn, the median the expert's left turn."""
+    pytest.importorskip("stable_baselines3")
+    import torch
+
+    torch.manual_seed(0)
+    config = tiny_config(features="polar", frame_stack=1, net_arch=[16])
+    config["fit"].update(loss=loss, learning_rate=0.01, batch_size=50, mirror=False)
+    view = np.zeros((50, O.SIZE), np.float32)
+    actions = np.zeros((50, 2), np.float32)
+    actions[:30, 1], actions[30:, 1] = 1.0, -1.0
+    data = ppo_train.Demonstrations(gamma=0.5)
+    data.add([{"observations": view, "actions": actions, "rewards": np.zeros(50, np.float32)}])
+    policy = ppo_train.make_policy(config)
+    ppo_train.fit_demonstrations(policy, data, config, np.random.default_rng(0), epochs=400)
+    action = ppo_train.numpy_policy(policy, config).predict(view[0], deterministic=True)[0]
+    assert action[1] == pytest.approx(turn, abs=0.1)
+
+
+@pytest.mark.parametrize(("features", "turn"), [("polar", 0.0), ("polar_handed", -1.0)])
+def test_handedness_lets_the_imitation_turn_where_the_world_is_its_own_mirror(features, turn):
+    """Nothing in view: the expert turns right (-1), its mirror image left. On its own the
+    mirrored data teaches the mean of both, standing still; with the handedness input the
+    network learns, for the world as it is, the expert's own way."""
+    pytest.importorskip("stable_baselines3")
+    import torch
+
+    torch.manual_seed(0)
+    config = tiny_config(features=features, frame_stack=1, net_arch=[16])
+    config["fit"].update(learning_rate=0.01, batch_size=32)
+    empty = np.zeros((50, O.SIZE), np.float32)  # the mirror image of nothing is nothing
+    actions = np.tile(np.array([[0.0, -1.0]], np.float32), (50, 1))
+    data = ppo_train.Demonstrations(gamma=0.5, mirror=True)
+    data.add([{"observations": empty, "actions": actions, "rewards": np.zeros(50, np.float32)}])
+    policy = ppo_train.make_policy(config)
+    ppo_train.fit_demonstrations(policy, data, config, np.random.default_rng(0), epochs=60)
+    action = ppo_train.numpy_policy(policy, config).predict(empty[0], deterministic=True)[0]
+    assert action[1] == pytest.approx(turn, abs=0.1)
 
 
 def test_teacher_is_the_scripted_controller_until_it_arrives():
@@ -541,6 +597,10 @@ def test_config_rejects_unknown_keys_and_bad_values(tmp_path):
     ppo_train.check_config(config)
     with pytest.raises(ValueError, match="config perception: unknown perception option"):
         ppo_train.check_config(tiny_config(perception={"forget": 2.0}))
+    config = tiny_config()
+    config["fit"]["loss"] = "huber"
+    with pytest.raises(ValueError, match="fit.loss must be one of"):
+        ppo_train.check_config(config)
 
 
 def test_shipped_config_keeps_clear_of_evaluation_seeds():
@@ -608,7 +668,7 @@ def test_training_smoke_run(tmp_path):
     policy = load_policy(tmp_path / "ppo_join.json")
     assert policy.header["net_arch"] == [16]
     assert policy.frame_stack == ppo_train.load_config()["frame_stack"]
-    assert policy.features == "polar"
+    assert policy.features == ppo_train.load_config()["features"] == "polar_handed"
     assert policy.shield is True  # the default config's shield "run": trained bare, run behind
     assert policy.perception == {}  # trained on the oracle: no perception to record
     assert policy.header["training"]["ppo"]["timesteps"] == report["ppo"]["timesteps"]

@@ -17,7 +17,11 @@ plus the distance and bearing of what it locates). On perception, the wrapper's 
    labels the actor regresses onto. With ``fit.mirror`` every episode also enters the data
    as its mirror image (left and right swapped, :func:`mirror_observations`): the scripted
    controller is mirror-symmetric, so the labels stay true, and the network no longer
-   learns to favour one side.
+   learns to favour one side. With ``features: "polar_handed"`` the network is told which
+   of the two it sees, so that where the world is its own mirror image it can still turn
+   the way the expert does; with ``fit.loss: "l1"`` it learns the median of the expert's
+   actions rather than their mean, which is one of the ways it turns where its memory,
+   unseen by the network, decides the way.
 2. **DAgger.** For ``dagger.rounds`` rounds the network drives (the teacher's action is
    taken instead with a probability that shrinks round by round), the teacher labels every
    state the network visits (it runs alongside on the same observations, so its memory
@@ -72,6 +76,7 @@ OBSERVATIONS = ("perception", "oracle")
 # Where the clearance shield (controllers.safety) sits: nowhere; only in front of the exported
 # policy (trained bare, run behind it); or in training too (DAgger, validation, PPO).
 SHIELD_MODES = ("off", "run", "train")
+FIT_LOSSES = ("mse", "l1")  # the imitation regresses the mean or the median action
 
 
 # -- configuration ---------------------------------------------------------------------------
@@ -134,6 +139,10 @@ def check_config(config: dict[str, Any]) -> None:
         check_options(config["perception"])
     except ValueError as err:
         raise ValueError(f"config perception: {err}") from None
+    if config["fit"]["loss"] not in FIT_LOSSES:
+        raise ValueError(
+            f"config fit.loss must be one of {FIT_LOSSES}, got {config['fit']['loss']!r}"
+        )
     if config["shield"] not in SHIELD_MODES:
         raise ValueError(f"config shield must be one of {SHIELD_MODES}, got {config['shield']!r}")
     if config["vec_env"] not in ("dummy", "subproc"):
@@ -157,10 +166,13 @@ def features_space(features: str, max_range: float) -> gym.spaces.Box:
     space = O.vector_space(max_range)
     low = [space.low * observation_scale()]
     high = [space.high * observation_scale()]
-    if features == "polar":
+    if features.startswith("polar"):
         far = math.sqrt(2.0) * max_range * POSITION_SCALE
         low.append(np.tile([0.0, -1.0, -1.0], N_POINTS))
         high.append(np.tile([far, 1.0, 1.0], N_POINTS))
+    if features == "polar_handed":  # the world as it is (1) or its mirror image (-1)
+        low.append(np.array([-1.0]))
+        high.append(np.array([1.0]))
     return gym.spaces.Box(
         np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32)
     )
@@ -476,6 +488,7 @@ class Demonstrations:
         self.observations: list[np.ndarray] = []
         self.actions: list[np.ndarray] = []
         self.returns: list[np.ndarray] = []
+        self.handedness: list[float] = []  # per episode: 1 as driven, -1 its mirror image
 
     def add(self, episodes: list[dict[str, Any]]) -> None:
         for e in episodes:
@@ -486,10 +499,12 @@ class Demonstrations:
             self.observations.append(e["observations"])
             self.actions.append(e["actions"])
             self.returns.append(out)
+            self.handedness.append(1.0)
             if self.mirror:
                 self.observations.append(mirror_observations(e["observations"]))
                 self.actions.append(mirror_actions(e["actions"]))
                 self.returns.append(out)
+                self.handedness.append(-1.0)
 
     def __len__(self) -> int:
         return sum(len(a) for a in self.actions)
@@ -506,6 +521,7 @@ class Demonstrations:
             "observations": np.concatenate(self.observations),
             "actions": np.concatenate(self.actions),
             "returns": np.concatenate(self.returns),
+            "handedness": np.repeat(np.array(self.handedness, np.float32), lengths),
             "history": history,
         }
 
@@ -519,7 +535,9 @@ def _network_inputs(data: Demonstrations, config: dict[str, Any]) -> tuple[dict,
 
     arrays = data.arrays(int(config["frame_stack"]))
     obs = torch.as_tensor(
-        frame_features(arrays["observations"], config["features"]).astype(np.float32)
+        frame_features(
+            arrays["observations"], config["features"], handedness=arrays["handedness"]
+        ).astype(np.float32)
     )
     return arrays, obs, torch.as_tensor(arrays["history"])
 
@@ -551,7 +569,8 @@ def fit_demonstrations(
     rng: np.random.Generator,
     epochs: int,
 ) -> dict[str, float]:
-    """Regress the actor's mean onto the expert's actions (``epochs`` passes)."""
+    """Regress the actor's mean onto the expert's actions (``epochs`` passes): their mean
+    (``fit.loss`` "mse") or their median ("l1")."""
     import torch
 
     fit = config["fit"]
@@ -564,6 +583,10 @@ def fit_demonstrations(
     optimiser = torch.optim.Adam(params, lr=float(fit["learning_rate"]))
     batch = int(fit["batch_size"])
     brake_weight = float(fit["brake_weight"])
+    # Where the expert turns either way from what the network sees (its memory decided, or a
+    # mirror image says the other), the mean of its turns is no turn at all: standing still.
+    # The median is one of the ways the expert turns.
+    median = fit["loss"] == "l1"
     n = len(act)
     steps = max(1, epochs * math.ceil(n / batch))
     # Cosine decay to a tenth: late steps polish rather than jump between minima.
@@ -578,7 +601,7 @@ def fit_demonstrations(
         # above the expert's cost 1 + brake_weight times as much as those below.
         weight = torch.ones_like(error)
         weight[:, 0] += brake_weight * (error[:, 0] > 0)
-        loss = (weight * error * error).mean()
+        loss = (weight * (error.abs() if median else error * error)).mean()
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()
