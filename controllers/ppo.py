@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import numbers
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +41,7 @@ import numpy as np
 
 from controllers.safety import MAX_SPEED, shield_actions
 from fjoin_env import observation as O
+from perception.options import check_options, option_number
 
 FORMAT = "fjoin-ppo-mlp"
 VERSION = 3
@@ -285,24 +285,13 @@ def _check_max_speed(max_speed: Any) -> float:
 
 
 def _check_perception(perception: Any) -> dict[str, float | None]:
-    # Shape and values: the names are checked by perception.wrapper.check_options where the
-    # wrapper is built (importing perception here would make loading a policy slow).
+    # Shape and values: the names are checked by check_options where the wrapper is built.
     if not isinstance(perception, dict) or not all(isinstance(k, str) for k in perception):
         raise PolicyFileError(f"perception must be an object of options, got {perception!r}")
-    checked: dict[str, float | None] = {}
-    for name, value in perception.items():
-        if value is None:
-            checked[name] = None
-            continue
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            raise PolicyFileError(f"perception option {name} must be a number, got {value!r}")
-        number = float(value)
-        if not (np.isfinite(number) and number >= 0):
-            raise PolicyFileError(
-                f"perception option {name} must be finite and >= 0, got {value!r}"
-            )
-        checked[name] = number
-    return checked
+    try:
+        return {k: None if v is None else option_number(k, v) for k, v in perception.items()}
+    except ValueError as err:
+        raise PolicyFileError(str(err)) from None
 
 
 def _check_frame_stack(frame_stack: Any) -> None:
@@ -485,8 +474,6 @@ def save_policy(
     options of the perception wrapper it was trained behind, best all of them
     (:func:`perception.wrapper.resolved_options`; none: evaluated behind the defaults of the
     day). Unknown options and bad values are refused here, not when the policy is run."""
-    from perception.wrapper import check_options
-
     header_path, arrays_path = _pair(Path(path))
     try:
         perception = check_options(perception or {})

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import inspect
 import math
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, cast
@@ -58,6 +57,7 @@ from fjoin_env.formations import (
 )
 from perception.ground import CameraMount
 from perception.groups import GroupParams, detect
+from perception.options import OPTIONS, check_options
 from perception.ospace import absorb, ospace_center
 from perception.perceiver import Perceiver, SceneEstimate
 
@@ -111,45 +111,6 @@ def _instances_of_poses(instances: np.ndarray, poses: list) -> np.ndarray:
         if under.size:
             labels.append(int(np.bincount(under).argmax()))
     return np.unique(np.array(labels, dtype=instances.dtype))
-
-
-# The keyword arguments of PerceptionObservation that are plain numbers: what a policy file
-# or a PPO config records of the perception it was trained on. None: may be None.
-OPTIONS: dict[str, bool] = {
-    "match_gate": False,
-    "blend": False,
-    "forget_s": False,
-    "member_forget_s": False,
-    "obstacle_memory_s": False,
-    "member_out_of_view_s": True,
-}
-
-
-def check_options(options: Mapping[str, Any]) -> dict[str, float | None]:
-    """``options`` as keyword arguments of :class:`PerceptionObservation`, checked: an
-    unknown name, or a value that is not a finite number >= 0 (``blend`` at most 1; ``None``
-    where :data:`OPTIONS` allows it), is a ``ValueError`` naming it."""
-    if not isinstance(options, Mapping):
-        raise ValueError(f"perception options must be a mapping, got {type(options).__name__}")
-    unknown = sorted(set(options) - set(OPTIONS))
-    if unknown:
-        raise ValueError(
-            f"unknown perception option(s) {', '.join(map(repr, unknown))}; known: "
-            f"{', '.join(OPTIONS)}"
-        )
-    checked: dict[str, float | None] = {}
-    for name, value in options.items():
-        if value is None and OPTIONS[name]:
-            checked[name] = None
-            continue
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            raise ValueError(f"perception option {name} must be a number, got {value!r}")
-        number = float(value)
-        if not math.isfinite(number) or number < 0 or (name == "blend" and number > 1):
-            bound = "in [0, 1]" if name == "blend" else "finite and >= 0"
-            raise ValueError(f"perception option {name} must be {bound}, got {value!r}")
-        checked[name] = number
-    return checked
 
 
 def resolved_options(options: Mapping[str, Any] | None = None) -> dict[str, float | None]:
