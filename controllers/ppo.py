@@ -3,10 +3,12 @@
 ``fjoin train ppo`` trains a stable-baselines3 ``MlpPolicy`` and exports its *actor* (the
 layers that give the action mean, and the log standard deviation) as a policy file pair:
 
-* ``NAME.json``, the header: ``format`` (``"fjoin-ppo-mlp"``), ``version`` (3; versions 1
-  and 2 still load: version 1 sees one raw frame), ``obs_size`` (65, the layout of
-  :mod:`fjoin_env.observation`), ``frame_stack`` (how many of the latest observations the
-  network sees, oldest first), ``features`` (what the network makes of one observation, see
+* ``NAME.json``, the header: ``format`` (``"fjoin-ppo-mlp"``), ``version`` (4; versions 1
+  to 3 still load: version 1 sees one raw frame), ``obs_size`` (65, the layout of
+  :mod:`fjoin_env.observation`), ``frame_stack`` (how many observations the network sees,
+  oldest first), ``frame_lags`` (version 4: how many steps back each of them is, ascending
+  from 0; before, the ``frame_stack`` latest), ``features`` (what the network makes of one
+  observation, see
   :func:`frame_features`), ``net_arch`` (hidden layer widths), ``activation`` (``"tanh"`` or
   ``"relu"``), ``shield`` (optional, default false: the network runs behind the clearance
   shield of :mod:`controllers.safety`), ``action`` (``low``/``high`` the mean is clipped
@@ -27,7 +29,8 @@ layers that give the action mean, and the log standard deviation) as a policy fi
 that sees several frames keeps them itself, in the ``state`` its ``predict`` returns (as a
 recurrent SB3 policy does), so callers such as ``fjoin evaluate`` need no frame-stacking
 wrapper: :func:`stack_frames` is the stacking of gymnasium's ``FrameStackObservation``
-(padding ``"reset"``) followed by ``FlattenObservation``, which training uses.
+(padding ``"reset"``) followed by ``FlattenObservation``, which training uses (with frames
+spaced out, training picks the lagged frames from a stack as deep as the oldest).
 """
 
 from __future__ import annotations
@@ -44,9 +47,13 @@ from fjoin_env import observation as O
 from perception.options import check_options, option_number
 
 FORMAT = "fjoin-ppo-mlp"
-VERSION = 3
-# version 1: one raw frame, no "frame_stack" or "features" keys; 1 and 2: no "perception"
-READABLE_VERSIONS = (1, 2, 3)
+VERSION = 4
+# version 1: one raw frame, no "frame_stack" or "features" keys; 1 and 2: no "perception";
+# 1 to 3: no "frame_lags" (the frame_stack latest observations)
+READABLE_VERSIONS = (1, 2, 3, 4)
+# [steps] a bound on how far back a network looks: the registered episodes last 600 steps,
+# and every frame stacked before an episode's start is its first observation.
+MAX_FRAME_LAG = 1000
 # The wrapper option in which the perception policy files of versions 1 and 2 were trained
 # behind differs from today's defaults: members of the target group forgotten after 30 s out
 # of view. (Perception has changed in other ways since, which no option brings back.)
@@ -150,6 +157,38 @@ def frame_features(
     return np.concatenate([scaled, polar, hand[..., None]], axis=-1)
 
 
+def frame_lags(frame_stack: Any) -> tuple[int, ...]:
+    """How many steps back each frame a network sees is, ascending from 0 (now).
+
+    ``frame_stack`` is a number ``k`` (the ``k`` latest observations: lags ``0 .. k-1``) or
+    the lags themselves, such as ``[0, 1, 2, 4, 8, 16, 32, 64]``: eight frames that reach
+    6.4 s back, long enough to show which way round the robot has been going or that it has
+    been stuck, which the last eight steps (0.8 s) do not. The network sees them oldest
+    first. Raises :class:`PolicyFileError` for anything else.
+    """
+    if isinstance(frame_stack, int) and not isinstance(frame_stack, bool):
+        if frame_stack < 1:
+            raise PolicyFileError(f"frame_stack must be a positive integer, got {frame_stack!r}")
+        return tuple(range(frame_stack))
+    if not isinstance(frame_stack, (list, tuple)) or not all(
+        isinstance(lag, int) and not isinstance(lag, bool) for lag in frame_stack
+    ):
+        raise PolicyFileError(
+            f"frame_stack must be a positive integer or a list of lags [steps], got {frame_stack!r}"
+        )
+    lags = tuple(frame_stack)
+    if not lags or lags[0] != 0 or any(b <= a for a, b in zip(lags, lags[1:])):
+        raise PolicyFileError(
+            f"frame lags must rise from 0 (the observation now), each further back than the "
+            f"last, got {list(lags)}"
+        )
+    if lags[-1] > MAX_FRAME_LAG:
+        raise PolicyFileError(
+            f"frame lag {lags[-1]} reaches further back than {MAX_FRAME_LAG} steps"
+        )
+    return lags
+
+
 def stack_frames(
     history: np.ndarray | None,
     observation: np.ndarray,
@@ -180,10 +219,12 @@ class NumpyMlpPolicy:
     """A PPO actor (MLP -> action mean) evaluated with numpy; SB3's ``predict`` signature.
 
     ``deterministic=True`` returns the clipped mean (what SB3's ``predict`` does); otherwise
-    it samples the Gaussian with the trained ``log_std`` from ``rng``. With ``frame_stack``
-    1 the policy keeps no memory and ``state`` is returned as it came; with more, ``state``
-    is the ``(n, frame_stack, 65)`` history of :func:`stack_frames`: pass back what
-    ``predict`` returned, and ``episode_start`` (or ``state=None``) at a new episode. With
+    it samples the Gaussian with the trained ``log_std`` from ``rng``. ``frame_stack`` is a
+    number of latest observations or a list of lags (:func:`frame_lags`). With one frame
+    the policy keeps no memory and ``state`` is returned as it came; with more, ``state``
+    is the ``(n, depth, 65)`` history of :func:`stack_frames`, ``depth`` the oldest lag
+    plus one: pass back what ``predict`` returned, and ``episode_start`` (or
+    ``state=None``) at a new episode. With
     ``shield`` the action passes :func:`controllers.safety.shield_actions` last (a forward
     command that would run into someone seen becomes zero), which reads a forward command of
     1 as ``max_speed`` [m/s]: the ``robot.max_speed`` of the env the policy drives.
@@ -202,7 +243,7 @@ class NumpyMlpPolicy:
         action_high: float = 1.0,
         header: dict[str, Any] | None = None,
         rng: np.random.Generator | None = None,
-        frame_stack: int = 1,
+        frame_stack: int | list[int] | tuple[int, ...] = 1,
         features: str = "raw",
         shield: bool = False,
         max_speed: float = MAX_SPEED,
@@ -210,9 +251,12 @@ class NumpyMlpPolicy:
     ) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {activation!r}; choose one of {ACTIVATIONS}")
-        _check_frame_stack(frame_stack)
+        self.frame_lags = frame_lags(frame_stack)
         _check_features(features)
-        self.frame_stack = frame_stack
+        self.frame_stack = len(self.frame_lags)  # frames the network sees
+        self.history_depth = self.frame_lags[-1] + 1  # observations kept to pick them from
+        # Rows of the history (oldest first) the network sees, oldest first.
+        self._frame_rows = self.history_depth - 1 - np.array(self.frame_lags[::-1])
         self.features = features
         self.shield = bool(shield)
         self.max_speed = _check_max_speed(max_speed)
@@ -225,7 +269,7 @@ class NumpyMlpPolicy:
         self.action_high = float(action_high)
         self.header = header or {}
         self.rng = rng if rng is not None else np.random.default_rng(0)
-        _check_shapes(self.weights, self.log_std, self.obs_scale, frame_stack, features)
+        _check_shapes(self.weights, self.log_std, self.obs_scale, self.frame_stack, features)
 
     @property
     def obs_size(self) -> int:
@@ -233,9 +277,11 @@ class NumpyMlpPolicy:
         return O.SIZE
 
     def network_inputs(self, history: np.ndarray) -> np.ndarray:
-        """The first layer's inputs ``(n, frame_stack * frame_size)`` for raw stacked
-        observations ``(n, frame_stack, 65)``, oldest first."""
-        return frame_features(history, self.features, self.obs_scale).reshape(len(history), -1)
+        """The first layer's inputs ``(n, frame_stack * frame_size)`` for the raw history
+        ``(n, history_depth, 65)`` of :func:`stack_frames`, oldest first: the frames at the
+        policy's lags."""
+        frames = history[:, self._frame_rows]
+        return frame_features(frames, self.features, self.obs_scale).reshape(len(history), -1)
 
     def action_mean(self, inputs: np.ndarray) -> np.ndarray:
         """The unclipped action mean for a batch of :meth:`network_inputs`."""
@@ -262,11 +308,11 @@ class NumpyMlpPolicy:
         if not np.all(np.isfinite(obs)):
             raise ValueError("observation contains NaN or infinite values")
         batch = obs.reshape(-1, self.obs_size)
-        if self.frame_stack == 1:
+        if self.history_depth == 1:
             history = batch[:, None, :]
         else:
             previous = state if isinstance(state, np.ndarray) else None
-            state = history = stack_frames(previous, batch, episode_start, self.frame_stack)
+            state = history = stack_frames(previous, batch, episode_start, self.history_depth)
         action = self.action_mean(self.network_inputs(history))
         if not deterministic:
             action = action + np.exp(self.log_std) * self.rng.standard_normal(action.shape)
@@ -292,11 +338,6 @@ def _check_perception(perception: Any) -> dict[str, float | None]:
         return {k: None if v is None else option_number(k, v) for k, v in perception.items()}
     except ValueError as err:
         raise PolicyFileError(str(err)) from None
-
-
-def _check_frame_stack(frame_stack: Any) -> None:
-    if isinstance(frame_stack, bool) or not isinstance(frame_stack, int) or frame_stack < 1:
-        raise PolicyFileError(f"frame_stack must be a positive integer, got {frame_stack!r}")
 
 
 def _check_features(features: Any) -> None:
@@ -394,7 +435,13 @@ def load_policy(
     if not isinstance(action, dict):
         raise PolicyFileError(f"{header_path}: action must be an object, got {action!r}")
     try:
-        _check_frame_stack(frame_stack)
+        if isinstance(frame_stack, bool) or not isinstance(frame_stack, int) or frame_stack < 1:
+            raise PolicyFileError(f"frame_stack must be a positive integer, got {frame_stack!r}")
+        lags = frame_lags(header.get("frame_lags", frame_stack))
+        if len(lags) != frame_stack:
+            raise PolicyFileError(
+                f"frame_lags lists {len(lags)} lags for a frame_stack of {frame_stack}"
+            )
         _check_features(features)
         trained_speed = _check_max_speed(action.get("max_speed", MAX_SPEED))
         speed = trained_speed if max_speed is None else _check_max_speed(max_speed)
@@ -447,7 +494,7 @@ def load_policy(
         action_high=float(action.get("high", 1.0)),
         header=header,
         rng=rng,
-        frame_stack=frame_stack,
+        frame_stack=list(lags),
         features=features,
         shield=trained_shield if shield is None else bool(shield),
         max_speed=speed,
@@ -462,13 +509,14 @@ def save_policy(
     obs_scale: np.ndarray,
     activation: str,
     training: dict[str, Any],
-    frame_stack: int = 1,
+    frame_stack: int | list[int] | tuple[int, ...] = 1,
     features: str = "raw",
     shield: bool = False,
     max_speed: float = MAX_SPEED,
     perception: dict[str, float | None] | None = None,
 ) -> tuple[Path, Path]:
     """Write a policy pair; returns (header, arrays) paths. Float32 keeps it small.
+    ``frame_stack``: a number of latest observations or a list of lags (:func:`frame_lags`);
     ``shield``: the policy runs behind :mod:`controllers.safety`'s shield by default;
     ``max_speed``: the training env's ``robot.max_speed`` [m/s]; ``perception``: the
     options of the perception wrapper it was trained behind, best all of them
@@ -479,14 +527,14 @@ def save_policy(
         perception = check_options(perception or {})
     except ValueError as err:
         raise PolicyFileError(str(err)) from None
-    _check_frame_stack(frame_stack)
+    lags = frame_lags(frame_stack)
     _check_features(features)
     max_speed = _check_max_speed(max_speed)
     _check_shapes(
         [(np.asarray(w), np.asarray(b)) for w, b in weights],
         np.asarray(log_std),
         np.asarray(obs_scale),
-        frame_stack,
+        len(lags),
         features,
     )
     arrays_path.parent.mkdir(parents=True, exist_ok=True)
@@ -501,7 +549,8 @@ def save_policy(
         "format": FORMAT,
         "version": VERSION,
         "obs_size": O.SIZE,
-        "frame_stack": int(frame_stack),
+        "frame_stack": len(lags),
+        "frame_lags": list(lags),
         "features": features,
         "net_arch": [int(w.shape[0]) for w, _ in weights[:-1]],
         "activation": activation,

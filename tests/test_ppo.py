@@ -14,6 +14,7 @@ from controllers.ppo import (
     NumpyMlpPolicy,
     PolicyFileError,
     frame_features,
+    frame_lags,
     frame_size,
     load_policy,
     observation_scale,
@@ -46,9 +47,12 @@ def tiny_config(**changes: object) -> dict:
 
 
 def random_weights(
-    rng: np.random.Generator, arch: list[int], frame_stack: int = 1, features: str = "raw"
+    rng: np.random.Generator,
+    arch: list[int],
+    frame_stack: int | list[int] = 1,
+    features: str = "raw",
 ) -> list:
-    sizes = [frame_size(features) * frame_stack, *arch, 2]
+    sizes = [frame_size(features) * len(frame_lags(frame_stack)), *arch, 2]
     return [
         (rng.normal(0, 0.3, (o, i)).astype(np.float32), rng.normal(0, 0.1, o).astype(np.float32))
         for i, o in zip(sizes[:-1], sizes[1:])
@@ -56,7 +60,10 @@ def random_weights(
 
 
 def save_random(
-    path: Path, frame_stack: int = 1, features: str = "raw", perception: dict | None = None
+    path: Path,
+    frame_stack: int | list[int] = 1,
+    features: str = "raw",
+    perception: dict | None = None,
 ) -> Path:
     rng = np.random.default_rng(0)
     header, _ = save_policy(
@@ -159,20 +166,25 @@ def test_corrupt_header(policy_file):
 
 
 @pytest.mark.parametrize(
-    ("key", "value", "message"),
+    ("changes", "message"),
     [
-        ("version", 99, "version 99"),
-        ("obs_size", 64, "64 values"),
-        ("frame_stack", 0, "frame_stack must be a positive integer"),
-        ("frame_stack", 3, "3 frame"),
-        ("features", "polar", "'polar' features"),
-        ("features", "pixels", "unknown features 'pixels'"),
+        ({"version": 99}, "version 99"),
+        ({"obs_size": 64}, "64 values"),
+        ({"frame_stack": 0}, "frame_stack must be a positive integer"),
+        ({"frame_stack": 3}, "frame_lags lists 1 lags for a frame_stack of 3"),
+        ({"frame_stack": 3, "frame_lags": [0, 1, 2]}, "3 frame"),
+        ({"frame_stack": 2, "frame_lags": [0, 0]}, "frame lags must rise from 0"),
+        ({"frame_stack": 2, "frame_lags": [1, 2]}, "frame lags must rise from 0"),
+        ({"frame_stack": 2, "frame_lags": [0, 5000]}, "further back than 1000 steps"),
+        ({"frame_lags": "0"}, "a list of lags"),
+        ({"features": "polar"}, "'polar' features"),
+        ({"features": "pixels"}, "unknown features 'pixels'"),
     ],
 )
-def test_header_that_does_not_fit(policy_file, key, value, message):
+def test_header_that_does_not_fit(policy_file, changes, message):
     header, _ = policy_file
     data = json.loads(header.read_text())
-    data[key] = value
+    data.update(changes)
     header.write_text(json.dumps(data))
     with pytest.raises(PolicyFileError, match=message):
         load_policy(header)
@@ -188,6 +200,16 @@ def test_version_1_files_still_load(policy_file):
     assert policy.frame_stack == 1
     action, state = policy.predict(np.zeros(O.SIZE, dtype=np.float32), deterministic=True)
     assert action.shape == (2,) and state is None
+
+
+def test_version_3_files_see_the_latest_frames(tmp_path):
+    header = save_random(tmp_path / "p.json", 3, "polar")
+    data = json.loads(header.read_text())
+    data["version"] = 3
+    del data["frame_lags"]  # before version 4, the frame_stack latest observations
+    header.write_text(json.dumps(data))
+    policy = load_policy(header)
+    assert policy.frame_lags == (0, 1, 2) and policy.history_depth == 3
 
 
 def test_the_perception_a_policy_was_trained_behind_travels_with_it(tmp_path, policy_file):
@@ -331,6 +353,36 @@ def test_handed_features_end_with_the_handedness():
     np.testing.assert_array_equal(mixed[:, -1], [1.0, -1.0, 1.0])
 
 
+def test_frame_lags():
+    assert frame_lags(3) == (0, 1, 2)
+    assert frame_lags([0, 1, 2, 4, 8, 16, 32, 64]) == (0, 1, 2, 4, 8, 16, 32, 64)
+    for bad, message in [
+        (0, "positive integer"),
+        (True, "positive integer or a list"),
+        ([], "rise from 0"),
+        ([0, 2, 1], "rise from 0"),
+        ([0, 1.5], "a list of lags"),
+    ]:
+        with pytest.raises(PolicyFileError, match=message):
+            frame_lags(bad)
+
+
+def test_spaced_frames_policy_keeps_a_history_as_deep_as_its_oldest_lag(tmp_path):
+    header = save_random(tmp_path / "p.json", [0, 1, 4], "polar")
+    saved = json.loads(header.read_text())
+    assert saved["frame_stack"] == 3 and saved["frame_lags"] == [0, 1, 4]
+    policy = load_policy(header)
+    assert policy.frame_lags == (0, 1, 4) and policy.history_depth == 5
+    obs = sample_observations(7)
+    state = None
+    for t in range(7):
+        action, state = policy.predict(obs[t], state, np.array([t == 0]), deterministic=True)
+    assert state.shape == (1, 5, O.SIZE)
+    np.testing.assert_array_equal(state[0], obs[2:7])
+    expected = policy.action_mean(frame_features(obs[[2, 5, 6]], "polar").reshape(1, -1))[0]
+    np.testing.assert_allclose(action, np.clip(expected, -1, 1), atol=1e-6)
+
+
 def test_stacking_policy_keeps_its_history_in_the_state(tmp_path):
     policy = load_policy(save_random(tmp_path / "p.json", frame_stack=3, features="polar"))
     assert policy.frame_stack == 3 and policy.obs_size == O.SIZE
@@ -354,7 +406,8 @@ def test_stacking_policy_keeps_its_history_in_the_state(tmp_path):
 # -- agreement with SB3 ----------------------------------------------------------------------
 @pytest.mark.parametrize("activation", ["tanh", "relu"])
 @pytest.mark.parametrize(
-    ("frame_stack", "features"), [(1, "raw"), (3, "polar"), (2, "polar_handed")]
+    ("frame_stack", "features"),
+    [(1, "raw"), (3, "polar"), (2, "polar_handed"), ([0, 2, 5], "polar_handed")],
 )
 def test_numpy_inference_equals_sb3(activation, frame_stack, features):
     pytest.importorskip("stable_baselines3")
@@ -375,18 +428,18 @@ def test_numpy_inference_equals_sb3(activation, frame_stack, features):
     for obs in raw:
         action, state = ours.predict(obs, state, np.zeros(1, bool), deterministic=True)
         got.append(action)
-    history = stack_frames(None, raw[:1], None, frame_stack)
-    inputs = []
-    for obs in raw:
-        history = stack_frames(history, obs[None], None, frame_stack)
-        inputs.append(frame_features(history[0], features).reshape(-1))
-    expected, _ = policy.predict(np.array(inputs, dtype=np.float32), deterministic=True)
+    # Step t sees the observations at t - lag, oldest first, the first one before the start.
+    oldest_first = np.array(frame_lags(frame_stack)[::-1])
+    rows = np.maximum(np.arange(len(raw))[:, None] - oldest_first[None, :], 0)
+    inputs = frame_features(raw[rows], features).reshape(len(raw), -1)
+    expected, _ = policy.predict(inputs.astype(np.float32), deterministic=True)
     np.testing.assert_allclose(np.array(got), expected, atol=1e-5)
 
 
+@pytest.mark.parametrize("frame_stack", [2, [0, 3]])
 @pytest.mark.parametrize("features", ["raw", "polar", "polar_handed"])
-def test_training_env_matches_the_policy_space(features):
-    config = tiny_config(frame_stack=2, features=features)
+def test_training_env_matches_the_policy_space(features, frame_stack):
+    config = tiny_config(frame_stack=frame_stack, features=features)
     env = ppo_train.make_training_env(config)
     space = ppo_train.training_observation_space(config)
     obs, _ = env.reset(seed=0)
@@ -396,6 +449,28 @@ def test_training_env_matches_the_policy_space(features):
     assert env.observation_space.contains(obs)
     raw = ppo_train.make_base_env(config).reset(seed=0)[0]
     np.testing.assert_allclose(obs, np.tile(frame_features(raw, features), 2), rtol=1e-6)
+
+
+def test_training_env_stacks_the_frames_the_policy_sees(tmp_path):
+    """With frames spaced out, PPO's env and the exported policy give the network the same
+    inputs step by step, across a reset."""
+    config = tiny_config(frame_stack=[0, 1, 3], features="polar_handed")
+    env = ppo_train.make_training_env(config)
+    base = ppo_train.make_base_env(config)
+    policy = load_policy(save_random(tmp_path / "p.json", [0, 1, 3], "polar_handed"))
+    rng = np.random.default_rng(1)
+    history = None
+    for seed in (3, 4):
+        expected, _ = env.reset(seed=seed)
+        obs, _ = base.reset(seed=seed)
+        start = np.ones(1, dtype=bool)
+        for _ in range(6):
+            history = stack_frames(history, obs[None], start, policy.history_depth)
+            np.testing.assert_allclose(policy.network_inputs(history)[0], expected, rtol=1e-6)
+            action = rng.uniform(-1, 1, 2).astype(np.float32)
+            expected, *_ = env.step(action)
+            obs, *_ = base.step(action)
+            start = np.zeros(1, dtype=bool)
 
 
 # -- the imitation's pieces ------------------------------------------------------------------
@@ -416,6 +491,10 @@ def test_demonstration_history_stays_inside_each_episode():
     np.testing.assert_array_equal(
         arrays["history"],
         [[0, 0, 0], [0, 0, 1], [2, 2, 2], [2, 2, 3], [2, 3, 4], [3, 4, 5]],
+    )
+    spaced = data.arrays(frame_stack=[0, 2])  # now and two steps back, oldest first
+    np.testing.assert_array_equal(
+        spaced["history"], [[0, 0], [0, 1], [2, 2], [2, 3], [2, 4], [3, 5]]
     )
     np.testing.assert_allclose(arrays["returns"], [1.5, 1.0, 1.875, 1.75, 1.5, 1.0])
 
@@ -590,6 +669,10 @@ def test_config_rejects_unknown_keys_and_bad_values(tmp_path):
         ppo_train.check_config(tiny_config(observation="camera"))
     with pytest.raises(ValueError, match="frame_stack"):
         ppo_train.check_config(tiny_config(frame_stack=0))
+    with pytest.raises(ValueError, match="config frame_stack: frame lags must rise from 0"):
+        ppo_train.check_config(tiny_config(frame_stack=[0, 4, 2]))
+    path.write_text(json.dumps({"frame_stack": [0, 1, 2, 4]}))
+    assert ppo_train.load_config(path)["frame_stack"] == [0, 1, 2, 4]
     # The wrapper's options merge over the defaults and are checked as the wrapper takes them.
     path.write_text(json.dumps({"perception": {"forget_s": 2.0}}))
     config = ppo_train.load_config(path)

@@ -3,10 +3,11 @@
 The policy is an SB3 ``MlpPolicy`` on the 65-float vector of :mod:`fjoin_env.observation`
 as :class:`perception.wrapper.PerceptionObservation` fills it from the ego camera (config
 ``observation: "perception"``; ``"oracle"`` trains on ground truth instead). The network
-sees the last ``frame_stack`` observations (gymnasium's ``FrameStackObservation``), because
-the controller it learns from keeps memory (which way round it goes, whether it has
-arrived), each as :func:`controllers.ppo.frame_features` (``features``: the scaled vector,
-plus the distance and bearing of what it locates). On perception, the wrapper's options
+sees ``frame_stack`` observations (gymnasium's ``FrameStackObservation``; the latest, or
+frames spaced out to reach further back, :func:`controllers.ppo.frame_lags`), because the
+controller it learns from keeps memory (which way round it goes, whether it has arrived),
+each as :func:`controllers.ppo.frame_features` (``features``: the scaled vector, plus the
+distance and bearing of what it locates). On perception, the wrapper's options
 (config ``perception``, over its defaults) are written in full into the policy file, and
 ``fjoin evaluate`` runs the policy behind the same. Every stage is configured in
 ``train/configs/ppo.json``:
@@ -64,6 +65,7 @@ from typing import TYPE_CHECKING, Any, cast
 import gymnasium as gym
 import numpy as np
 
+from controllers.ppo import frame_lags
 from fjoin_env import observation as O
 
 if TYPE_CHECKING:
@@ -147,9 +149,12 @@ def check_config(config: dict[str, Any]) -> None:
         raise ValueError(f"config shield must be one of {SHIELD_MODES}, got {config['shield']!r}")
     if config["vec_env"] not in ("dummy", "subproc"):
         raise ValueError(f"config vec_env must be 'dummy' or 'subproc', got {config['vec_env']!r}")
-    for key in ("n_envs", "frame_stack"):
-        if int(config[key]) < 1:
-            raise ValueError(f"config {key} must be at least 1, got {config[key]}")
+    if int(config["n_envs"]) < 1:
+        raise ValueError(f"config n_envs must be at least 1, got {config['n_envs']}")
+    try:
+        frame_lags(config["frame_stack"])
+    except ValueError as err:
+        raise ValueError(f"config frame_stack: {err}") from None
     for name, widths in architecture(config).items():
         if not widths or min(widths) < 1:
             raise ValueError(f"config net_arch {name} must list positive widths, got {widths}")
@@ -247,8 +252,8 @@ class ShieldedActions(gym.Wrapper):
 
 
 def make_training_env(config: dict[str, Any]) -> gym.Env:
-    """What PPO learns on: the base env's observations as network features, the last
-    ``frame_stack`` of them stacked oldest first and flattened (what
+    """What PPO learns on: the base env's observations as network features, those at the
+    ``frame_stack`` lags stacked oldest first and flattened (what
     :class:`controllers.ppo.NumpyMlpPolicy` does by itself), behind the shield with config
     ``shield: "train"``."""
     from gymnasium.wrappers import FlattenObservation, FrameStackObservation
@@ -257,9 +262,31 @@ def make_training_env(config: dict[str, Any]) -> gym.Env:
     if config["shield"] == "train":
         env = ShieldedActions(env)
     env = PolicyFeatures(env, config["features"])
-    if int(config["frame_stack"]) > 1:
-        env = FlattenObservation(FrameStackObservation(env, int(config["frame_stack"])))
+    lags = frame_lags(config["frame_stack"])
+    if len(lags) > 1:
+        env = FrameStackObservation(env, lags[-1] + 1)
+        if lags != tuple(range(len(lags))):
+            env = LaggedFrames(env, lags)
+        env = FlattenObservation(env)
     return env
+
+
+class LaggedFrames(gym.ObservationWrapper):
+    """Of a ``FrameStackObservation`` as deep as the oldest lag, the frames at the lags,
+    oldest first: eight frames can then reach 6.4 s back."""
+
+    def __init__(self, env: gym.Env, lags: tuple[int, ...]) -> None:
+        super().__init__(env)
+        depth = lags[-1] + 1
+        space = env.observation_space
+        assert isinstance(space, gym.spaces.Box) and space.shape[0] == depth
+        self.rows = depth - 1 - np.array(lags[::-1])
+        self.observation_space = gym.spaces.Box(
+            space.low[self.rows], space.high[self.rows], dtype=np.float32
+        )
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return np.asarray(observation)[self.rows]
 
 
 # -- episodes with the scripted controller as expert -----------------------------------------
@@ -509,13 +536,14 @@ class Demonstrations:
     def __len__(self) -> int:
         return sum(len(a) for a in self.actions)
 
-    def arrays(self, frame_stack: int) -> dict[str, np.ndarray]:
-        """Concatenated arrays and ``history`` ``(N, frame_stack)``: the rows of the
-        observations each step stacks, oldest first, padded with its episode's first row."""
+    def arrays(self, frame_stack: int | list[int]) -> dict[str, np.ndarray]:
+        """Concatenated arrays and ``history`` ``(N, frames)``: the rows of the observations
+        each step stacks (at the lags of :func:`controllers.ppo.frame_lags`), oldest first,
+        padded with its episode's first row."""
         lengths = [len(a) for a in self.actions]
         starts = np.repeat(np.cumsum([0, *lengths[:-1]]), lengths)
         rows = np.arange(len(starts))
-        lags = np.arange(frame_stack - 1, -1, -1)
+        lags = np.array(frame_lags(frame_stack)[::-1])
         history = np.maximum(rows[:, None] - lags[None, :], starts[:, None])
         return {
             "observations": np.concatenate(self.observations),
@@ -533,7 +561,7 @@ def _network_inputs(data: Demonstrations, config: dict[str, Any]) -> tuple[dict,
 
     from controllers.ppo import frame_features
 
-    arrays = data.arrays(int(config["frame_stack"]))
+    arrays = data.arrays(config["frame_stack"])
     obs = torch.as_tensor(
         frame_features(
             arrays["observations"], config["features"], handedness=arrays["handedness"]
@@ -676,7 +704,7 @@ def training_observation_space(config: dict[str, Any]) -> gym.spaces.Box:
     """The space of :func:`make_training_env`'s observations, without building the env."""
     from fjoin_env.config import default_config, merge_config
 
-    k = int(config["frame_stack"])
+    k = len(frame_lags(config["frame_stack"]))
     env_config = merge_config(default_config(), config.get("env_config") or {})
     one = features_space(config["features"], float(env_config["observation"]["max_range"]))
     return gym.spaces.Box(np.tile(one.low, k), np.tile(one.high, k), dtype=np.float32)
@@ -705,7 +733,7 @@ def numpy_policy(policy: Any, config: dict[str, Any]) -> Any:
         policy.log_std.detach().cpu().numpy(),
         observation_scale(),
         activation=config["activation"],
-        frame_stack=int(config["frame_stack"]),
+        frame_stack=config["frame_stack"],
         features=config["features"],
         shield=config["shield"] == "train",
         max_speed=robot_limits(config)["max_speed"],
@@ -936,7 +964,7 @@ def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict
         "seed": int(config["seed"]),
         "n_envs": int(config["n_envs"]),
         "observation": config["observation"],
-        "frame_stack": int(config["frame_stack"]),
+        "frame_stack": config["frame_stack"],
         "features": config["features"],
         "shield": config["shield"],
         "net_arch": architecture(config),
@@ -972,7 +1000,7 @@ def train(config: dict[str, Any], out: Path, show_progress: bool = True) -> dict
         observation_scale(),
         config["activation"],
         training,
-        frame_stack=int(config["frame_stack"]),
+        frame_stack=config["frame_stack"],
         features=config["features"],
         shield=config["shield"] != "off",
         max_speed=robot_limits(config)["max_speed"],
