@@ -307,18 +307,24 @@ def test_stack_frames_is_gymnasium_frame_stacking():
 
     config = tiny_config()
     stacked_env = FlattenObservation(FrameStackObservation(ppo_train.make_base_env(config), 3))
-    env = ppo_train.make_base_env(config)
-    rng = np.random.default_rng(0)
     history = None
-    for seed in (4, 5):
-        expected, _ = stacked_env.reset(seed=seed)
+    for expected, obs, start in in_step(stacked_env, ppo_train.make_base_env(config)):
+        history = stack_frames(history, obs[None], start, 3)
+        np.testing.assert_array_equal(history.reshape(-1), expected)
+
+
+def in_step(expected_env, env, seeds=(4, 5), steps=6):
+    """Both envs reset with each seed and driven by the same random actions: yields what
+    ``expected_env`` gives, ``env``'s observation, and whether it starts an episode."""
+    rng = np.random.default_rng(0)
+    for seed in seeds:
+        expected, _ = expected_env.reset(seed=seed)
         obs, _ = env.reset(seed=seed)
         start = np.ones(1, dtype=bool)
-        for _ in range(6):
-            history = stack_frames(history, obs[None], start, 3)
-            np.testing.assert_array_equal(history.reshape(-1), expected)
+        for _ in range(steps):
+            yield expected, obs, start
             action = rng.uniform(-1, 1, 2).astype(np.float32)
-            expected, *_ = stacked_env.step(action)
+            expected, *_ = expected_env.step(action)
             obs, *_ = env.step(action)
             start = np.zeros(1, dtype=bool)
 
@@ -456,21 +462,11 @@ def test_training_env_stacks_the_frames_the_policy_sees(tmp_path):
     inputs step by step, across a reset."""
     config = tiny_config(frame_stack=[0, 1, 3], features="polar_handed")
     env = ppo_train.make_training_env(config)
-    base = ppo_train.make_base_env(config)
     policy = load_policy(save_random(tmp_path / "p.json", [0, 1, 3], "polar_handed"))
-    rng = np.random.default_rng(1)
     history = None
-    for seed in (3, 4):
-        expected, _ = env.reset(seed=seed)
-        obs, _ = base.reset(seed=seed)
-        start = np.ones(1, dtype=bool)
-        for _ in range(6):
-            history = stack_frames(history, obs[None], start, policy.history_depth)
-            np.testing.assert_allclose(policy.network_inputs(history)[0], expected, rtol=1e-6)
-            action = rng.uniform(-1, 1, 2).astype(np.float32)
-            expected, *_ = env.step(action)
-            obs, *_ = base.step(action)
-            start = np.zeros(1, dtype=bool)
+    for expected, obs, start in in_step(env, ppo_train.make_base_env(config)):
+        history = stack_frames(history, obs[None], start, policy.history_depth)
+        np.testing.assert_allclose(policy.network_inputs(history)[0], expected, rtol=1e-6)
 
 
 # -- the imitation's pieces ------------------------------------------------------------------
