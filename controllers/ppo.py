@@ -8,16 +8,15 @@ layers that give the action mean, and the log standard deviation) as a policy fi
   :mod:`fjoin_env.observation`), ``frame_stack`` (how many observations the network sees,
   oldest first), ``frame_lags`` (version 4: how many steps back each of them is, ascending
   from 0; before, the ``frame_stack`` latest), ``features`` (what the network makes of one
-  observation, see
-  :func:`frame_features`), ``net_arch`` (hidden layer widths), ``activation`` (``"tanh"`` or
-  ``"relu"``), ``shield`` (optional, default false: the network runs behind the clearance
-  shield of :mod:`controllers.safety`), ``action`` (``low``/``high`` the mean is clipped
-  to; the env scales [-1, 1] to speeds itself; ``max_speed``, optional, default 0.6, the
-  training env's ``robot.max_speed`` [m/s]: the speed the shield takes a forward command
-  of 1 to mean), ``perception`` (the keyword arguments of
-  :class:`perception.wrapper.PerceptionObservation` the policy was trained behind, so that
-  it is evaluated behind the same; versions 1 and 2 predate the key and were trained behind
-  :data:`LEGACY_PERCEPTION`), ``weights_sha256`` (of the ``.npz``) and
+  observation, see :func:`frame_features`), ``net_arch`` (hidden layer widths),
+  ``activation`` (``"tanh"`` or ``"relu"``), ``shield`` (optional, default false: the
+  network runs behind the clearance shield of :mod:`controllers.safety`), ``action``
+  (``low``/``high`` the mean is clipped to; the env scales [-1, 1] to speeds itself;
+  ``max_speed``, optional, default 0.6, the training env's ``robot.max_speed`` [m/s]: the
+  speed the shield takes a forward command of 1 to mean), ``perception`` (the keyword
+  arguments of :class:`perception.wrapper.PerceptionObservation` the policy was trained
+  behind, so that it is evaluated behind the same; versions 1 and 2 predate the key and were
+  trained behind :data:`LEGACY_PERCEPTION`), ``weights_sha256`` (of the ``.npz``) and
   ``training`` (command, wall time, measured figures, the configuration).
 * ``NAME.npz``, the arrays, loaded with ``allow_pickle=False``: ``obs_scale`` (65 factors one
   raw observation is multiplied by, the same the training applied), ``w0, b0, w1, b1, ...``
@@ -224,10 +223,10 @@ class NumpyMlpPolicy:
     the policy keeps no memory and ``state`` is returned as it came; with more, ``state``
     is the ``(n, depth, 65)`` history of :func:`stack_frames`, ``depth`` the oldest lag
     plus one: pass back what ``predict`` returned, and ``episode_start`` (or
-    ``state=None``) at a new episode. With
-    ``shield`` the action passes :func:`controllers.safety.shield_actions` last (a forward
-    command that would run into someone seen becomes zero), which reads a forward command of
-    1 as ``max_speed`` [m/s]: the ``robot.max_speed`` of the env the policy drives.
+    ``state=None``) at a new episode. With ``shield`` the action passes
+    :func:`controllers.safety.shield_actions` last (a forward command that would run into
+    someone seen becomes zero), which reads a forward command of 1 as ``max_speed`` [m/s]:
+    the ``robot.max_speed`` of the env the policy drives.
     ``perception`` holds the keyword arguments of
     :class:`perception.wrapper.PerceptionObservation` it was trained behind: run it on
     perception built with them (``fjoin evaluate`` does).
