@@ -81,11 +81,14 @@ class ScriptedJoinController:
         max_turn_rate: float = 1.2,
         safe_margin: float = SAFE_MARGIN,
         turn_gain: float = 2.2,
+        detours: bool = True,
     ) -> None:
         self.max_speed = max_speed
         self.max_turn_rate = max_turn_rate
         self.safe_margin = safe_margin
         self.turn_gain = turn_gain
+        # Stuck for STUCK_STEPS, go round the other way (False: keep to the plan).
+        self.detours = detours
 
     def predict(
         self,
@@ -137,7 +140,7 @@ class ScriptedJoinController:
         # Barely moving away from the spot for a while: a dead end, go round the other way
         # (all the way, until the run-in), or back the first way if the detour is stuck too.
         memory.steps_stuck = memory.steps_stuck + 1 if abs(v) < 0.05 else 0
-        if memory.steps_stuck > STUCK_STEPS and not radial:
+        if self.detours and memory.steps_stuck > STUCK_STEPS and not radial:
             memory.detour_steps = 0 if memory.detour_steps > 0 else DETOUR_STEPS
             memory.detour_side = -memory.side
             memory.steps_stuck = 0

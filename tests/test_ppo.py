@@ -677,6 +677,10 @@ def test_config_rejects_unknown_keys_and_bad_values(tmp_path):
     with pytest.raises(ValueError, match="config perception: unknown perception option"):
         ppo_train.check_config(tiny_config(perception={"forget": 2.0}))
     config = tiny_config()
+    config["teacher"]["detours"] = "no"
+    with pytest.raises(ValueError, match="teacher.detours must be true or false, got 'no'"):
+        ppo_train.check_config(config)
+    config = tiny_config()
     config["fit"]["loss"] = "huber"
     with pytest.raises(ValueError, match="fit.loss must be one of"):
         ppo_train.check_config(config)

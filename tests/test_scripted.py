@@ -52,6 +52,31 @@ def test_goes_round_a_group_it_starts_behind():
         assert info["success"] and info["ospace_intrusion_steps"] == 0
 
 
+@pytest.mark.parametrize("detours", [True, False])
+def test_a_robot_that_stays_stuck_goes_round_the_other_way(detours):
+    """Barely moving for STUCK_STEPS on its way round (a dead end), it takes the other way
+    round, unless built with ``detours=False`` (the PPO teacher's option)."""
+    from controllers.scripted import STUCK_STEPS
+
+    env = JoinEnv(config={"scene": {"formations": ["side-by-side"], "outliers": [0, 0]}})
+    for seed in range(40):
+        obs, _ = env.reset(seed=seed)
+        if env.view_angle > 60:  # behind the group: it has to go round
+            break
+    assert env.view_angle > 60
+    controller = ScriptedJoinController(detours=detours)
+    obs[O.VELOCITY] = 0.0  # standing, as if held where it is
+    state = None
+    for _ in range(STUCK_STEPS + 2):
+        _, state = controller.predict(obs, state)
+    memory = state[0]
+    assert memory.side != 0.0  # going round
+    if detours:
+        assert memory.detour_steps > 0 and memory.detour_side == -memory.side
+    else:
+        assert memory.detour_steps == 0 and memory.steps_stuck == STUCK_STEPS + 2
+
+
 def test_searches_when_the_group_is_not_seen():
     obs = np.zeros(O.SIZE, dtype=np.float32)
     action, state = ScriptedJoinController().predict(obs)

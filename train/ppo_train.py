@@ -145,6 +145,10 @@ def check_config(config: dict[str, Any]) -> None:
         raise ValueError(
             f"config fit.loss must be one of {FIT_LOSSES}, got {config['fit']['loss']!r}"
         )
+    if not isinstance(config["teacher"]["detours"], bool):
+        raise ValueError(
+            f"config teacher.detours must be true or false, got {config['teacher']['detours']!r}"
+        )
     if config["shield"] not in SHIELD_MODES:
         raise ValueError(f"config shield must be one of {SHIELD_MODES}, got {config['shield']!r}")
     if config["vec_env"] not in ("dummy", "subproc"):
@@ -357,16 +361,24 @@ class Teacher:
     full left to full right, which no network can follow. Within ``arrive_radius`` of the
     spot (well inside the 0.25 m that counts as joined) the teacher therefore only turns to
     face the o-space centre, as the controller itself does once it has arrived, and then
-    stands still. Everywhere else its actions are the controller's own.
+    stands still. Everywhere else its actions are the controller's own; with ``detours``
+    false, those of a controller that never turns back to go round the other way after being
+    stuck (config ``teacher.detours``).
     """
 
     def __init__(
-        self, arrive_radius: float, max_speed: float = 0.6, max_turn_rate: float = 1.2
+        self,
+        arrive_radius: float,
+        max_speed: float = 0.6,
+        max_turn_rate: float = 1.2,
+        detours: bool = True,
     ) -> None:
         from controllers.scripted import ScriptedJoinController
 
         # The env's speed limits: the controller's commands are fractions of them.
-        self.controller = ScriptedJoinController(max_speed=max_speed, max_turn_rate=max_turn_rate)
+        self.controller = ScriptedJoinController(
+            max_speed=max_speed, max_turn_rate=max_turn_rate, detours=detours
+        )
         self.arrive_radius = float(arrive_radius)
 
     def predict(
@@ -399,8 +411,12 @@ def _init_worker(config: dict[str, Any]) -> None:
     _WORKER["threads"] = threadpool_limits(1)
     _WORKER["env"] = make_base_env(config)
     robot = robot_limits(config)
+    teacher = config["teacher"]
     _WORKER["expert"] = Teacher(
-        config["teacher"]["arrive_radius"], robot["max_speed"], robot["max_turn_rate"]
+        teacher["arrive_radius"],
+        robot["max_speed"],
+        robot["max_turn_rate"],
+        detours=bool(teacher["detours"]),
     )
 
 
