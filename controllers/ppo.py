@@ -17,7 +17,7 @@ layers that give the action mean, and the log standard deviation) as a policy fi
   arguments of :class:`perception.wrapper.PerceptionObservation` the policy was trained
   behind, so that it is evaluated behind the same; versions 1 and 2 predate the key and were
   trained behind :data:`LEGACY_PERCEPTION`), ``weights_sha256`` (of the ``.npz``) and
-  ``training`` (command, wall time, measured figures, the configuration).
+  ``training`` (the configuration, wall and CPU time, the measured figures).
 * ``NAME.npz``, the arrays, loaded with ``allow_pickle=False``: ``obs_scale`` (65 factors one
   raw observation is multiplied by, the same the training applied), ``w0, b0, w1, b1, ...``
   (``w`` of shape ``(out, in)`` as in ``torch.nn.Linear``; the last pair is the action
