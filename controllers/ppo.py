@@ -188,6 +188,12 @@ def frame_lags(frame_stack: Any) -> tuple[int, ...]:
     return lags
 
 
+def history_rows(lags: tuple[int, ...]) -> np.ndarray:
+    """Where the frames at ``lags`` (:func:`frame_lags`) lie, oldest first, in a history of
+    the ``lags[-1] + 1`` latest observations, oldest first."""
+    return lags[-1] - np.array(lags[::-1])
+
+
 def stack_frames(
     history: np.ndarray | None,
     observation: np.ndarray,
@@ -254,8 +260,7 @@ class NumpyMlpPolicy:
         _check_features(features)
         self.frame_stack = len(self.frame_lags)  # frames the network sees
         self.history_depth = self.frame_lags[-1] + 1  # observations kept to pick them from
-        # Rows of the history (oldest first) the network sees, oldest first.
-        self._frame_rows = self.history_depth - 1 - np.array(self.frame_lags[::-1])
+        self._frame_rows = history_rows(self.frame_lags)
         self.features = features
         self.shield = bool(shield)
         self.max_speed = _check_max_speed(max_speed)

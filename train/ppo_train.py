@@ -65,7 +65,7 @@ from typing import TYPE_CHECKING, Any, cast
 import gymnasium as gym
 import numpy as np
 
-from controllers.ppo import frame_lags
+from controllers.ppo import frame_lags, history_rows
 from fjoin_env import observation as O
 
 if TYPE_CHECKING:
@@ -281,10 +281,9 @@ class LaggedFrames(gym.ObservationWrapper):
 
     def __init__(self, env: gym.Env, lags: tuple[int, ...]) -> None:
         super().__init__(env)
-        depth = lags[-1] + 1
         space = env.observation_space
-        assert isinstance(space, gym.spaces.Box) and space.shape[0] == depth
-        self.rows = depth - 1 - np.array(lags[::-1])
+        assert isinstance(space, gym.spaces.Box) and space.shape[0] == lags[-1] + 1
+        self.rows = history_rows(lags)
         self.observation_space = gym.spaces.Box(
             space.low[self.rows], space.high[self.rows], dtype=np.float32
         )
