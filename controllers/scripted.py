@@ -6,9 +6,10 @@ re-plans from the current estimate, so a better view or a shifted group simply c
 plan. What it does, in order of precedence:
 
 1. **Search.** With no group in view it turns toward where the group was last seen (kept by
-   dead reckoning from its own speeds in the controller's state), or in place; after a full
-   turn with nothing found (a plant or a person hides the group) it walks about 1.5 m toward
-   the nearest person seen, or ahead, round obstacles, and looks again.
+   dead reckoning from its own speeds in the controller's state), and once it faces that
+   way and still sees nothing, right round in place; after a full turn with nothing found
+   (a plant or a person hides the group) it walks about 1.5 m toward the nearest person
+   seen, or ahead, round obstacles, and looks again.
 2. **Go round.** Unless it is already within ``APPROACH_CONE`` of the joining spot's
    direction (seen from the o-space centre), it heads for the *safe circle* (the spot's
    radius plus ``SAFE_MARGIN``) along a tangent and follows it toward the spot's side, the
@@ -167,9 +168,13 @@ class ScriptedJoinController:
         c, s = math.cos(dth), math.sin(dth)
         memory.center = (x * c + y * s, -x * s + y * c)
         bearing = math.atan2(memory.center[1], memory.center[0])
-        return np.array(
-            [0.0, self._turn(bearing) if abs(bearing) > 0.05 else 0.6], dtype=np.float32
-        )
+        if abs(bearing) <= 0.05:
+            # Looking where the group was and not seeing it: it is not there, or too close or
+            # too wide to see from here. Turn right round (correcting toward the remembered
+            # bearing instead dithers about it for good).
+            memory.center = None
+            return np.array([0.0, 0.6], dtype=np.float32)
+        return np.array([0.0, self._turn(bearing)], dtype=np.float32)
 
     def _explore(self, obs: np.ndarray) -> np.ndarray:
         """Walk toward the nearest person seen (groups are where people are), else ahead,

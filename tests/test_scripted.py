@@ -117,6 +117,25 @@ def test_walks_to_a_new_viewpoint_after_a_fruitless_full_turn():
     assert max(forward[:80]) == 0.0 and max(forward[80:]) > 0.5
 
 
+def test_looks_round_when_the_group_is_not_where_it_was_last_seen():
+    # Found on seed 5084: on its spot, the robot lost the pair beside it from view. Turning
+    # toward the remembered bearing and overshooting it, back and forth, it never looked round.
+    controller = ScriptedJoinController()
+    seen = np.zeros(O.SIZE, dtype=np.float32)
+    seen[O.SPOT_KNOWN] = 1.0
+    seen[0:2], seen[2:4], seen[4:6] = (0.05, 0.0), (1.0, 0.0), (0.8, 0.0)
+    _, state = controller.predict(seen)
+    lost = np.zeros(O.SIZE, dtype=np.float32)
+    turns, forward = [], []
+    for _ in range(120):
+        action, state = controller.predict(lost, state)
+        turns.append(float(action[1]))
+        forward.append(float(action[0]))
+        lost[O.VELOCITY.start + 1] = action[1] * controller.max_turn_rate
+    # One way round in place (a full turn at 0.72 rad/s is 87 steps), then a new viewpoint.
+    assert min(turns[:80]) > 0.5 and max(forward[:80]) == 0.0 and max(forward[80:]) > 0.5
+
+
 def _round_the_group(outlier_xy: tuple[float, float]) -> float:
     """How far from the o-space centre the controller heads when it must go round a group
     (centre 3 m ahead, spot 60 deg round its far side) with someone not in the group at
