@@ -107,6 +107,10 @@ def _faced(xy: np.ndarray, yaw: np.ndarray, center: np.ndarray) -> bool:
 
 RING_FIT_RMS = 0.15  # [m] members of one circle stand this close to a common ring
 ABSORB_FACING = math.radians(45.0)  # [rad] a joiner of the ring must face its centre this well
+# [m] a joiner of the ring stands at most this far from its nearest member: circles space
+# their members about a metre apart, and three people always lie on some circle, so a pair
+# and anyone facing roughly their way from across the room would otherwise make a ring
+ABSORB_REACH = 2.0
 
 
 def absorb(
@@ -117,7 +121,8 @@ def absorb(
 
     The vote detector splits a wide circle seen from one side (the far members' votes miss
     the near ones'); a ring fit over the union, with everyone facing its centre, joins the
-    pieces again. Someone near the group facing away never joins.
+    pieces again. Someone near the group facing away never joins, nor anyone farther than
+    ``ABSORB_REACH`` from every member.
     """
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
     yaw = np.asarray(yaw, dtype=float).reshape(-1)
@@ -125,6 +130,10 @@ def absorb(
     for part in others:
         union = grown + [m for m in part if m not in grown]
         if len(union) < 3 or len(union) == len(grown):
+            continue
+        joining = xy[[m for m in part if m not in grown]]
+        gaps = np.hypot(*(joining[:, None, :] - xy[grown][None, :, :]).transpose(2, 0, 1))
+        if float(gaps.min()) > ABSORB_REACH:
             continue
         center = _ring_center(xy[union])
         if center is None:

@@ -87,3 +87,15 @@ def test_absorb_regrows_a_split_circle_and_leaves_people_facing_away():
     yaw = np.concatenate([facing(ring, center), [math.pi / 2]])
     grown = absorb(xy, yaw, [0, 1, 2], [[3, 4], [5], [6]])
     assert sorted(grown) == [0, 1, 2, 3, 4, 5]
+
+
+def test_absorb_leaves_someone_facing_a_pair_from_across_the_room():
+    # Found on seed 5026: any three people lie on a circle, so a pair and someone 3 m away
+    # facing roughly their way made a 1.8 m "ring", and the robot joined it 2 m from the pair.
+    xy = np.array([[1.78, 3.56], [2.44, 2.98], [5.27, 3.92]])
+    yaw = np.radians([20.0, 101.0, 187.0])
+    assert absorb(xy, yaw, [0, 1], [[2]]) == [0, 1]
+    # Someone a metre from the pair, on their ring and facing its centre, joins it.
+    ang = np.radians([120.0, 200.0, 280.0])
+    ring = 0.8 * np.stack([np.cos(ang), np.sin(ang)], 1)
+    assert absorb(ring, facing(ring, np.zeros(2)), [0, 1], [[2]]) == [0, 1, 2]
