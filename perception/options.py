@@ -21,6 +21,7 @@ OPTIONS: dict[str, bool] = {
     "member_forget_s": False,
     "obstacle_memory_s": False,
     "member_out_of_view_s": True,
+    "walker_forget_s": True,
 }
 
 

@@ -15,8 +15,10 @@ keeps a *map* in the odometry frame (the env's ``odometry``: the robot's start p
   turning or backing toward that person) for ``OUT_OF_VIEW_FORGET_S``, and a member of the
   target group for ``member_out_of_view_s`` (default ``None``: as long as it stays out of
   view; with the former rule, forgotten after 30 s like anyone else, a circle member was
-  driven into at seed 13004). A PPO policy file records the options it was trained behind
-  (:func:`resolved_options`).
+  driven into at seed 13004). Someone walking (below) is elsewhere soon after the camera
+  last saw them: not seen for ``walker_forget_s``, they are dropped (``None``: kept like
+  anyone else, the rule PPO policy files up to version 4 were trained behind). A PPO policy
+  file records the options it was trained behind (:func:`resolved_options`).
 * **Groups** come from the world-frame group detector run on all tracks, so members seen
   from earlier viewpoints still count, except people walking (a track that moved faster than
   ``WALKING_SPEED`` over its last ``SPEED_WINDOW_S``: a conversation stands still, and a
@@ -159,6 +161,7 @@ class PerceptionObservation(gym.Wrapper):
         obstacle_memory_s: float = 4.0,
         group_params: GroupParams | None = None,
         member_out_of_view_s: float | None = None,
+        walker_forget_s: float | None = 2.0,
     ) -> None:
         super().__init__(env)
         check_options(
@@ -169,6 +172,7 @@ class PerceptionObservation(gym.Wrapper):
                 "member_forget_s": member_forget_s,
                 "obstacle_memory_s": obstacle_memory_s,
                 "member_out_of_view_s": member_out_of_view_s,
+                "walker_forget_s": walker_forget_s,
             }
         )
         base = cast("JoinEnv", env.unwrapped)
@@ -190,6 +194,7 @@ class PerceptionObservation(gym.Wrapper):
         self.member_forget_s = member_forget_s
         self.obstacle_memory_s = obstacle_memory_s
         self.member_out_of_view_s = member_out_of_view_s
+        self.walker_forget_s = walker_forget_s
         self.group_params = group_params or GroupParams()
         self.observation_space = O.vector_space(self.max_range)
         self.rng = np.random.default_rng(0)
@@ -315,6 +320,15 @@ class PerceptionObservation(gym.Wrapper):
             # behind the robot is kept (it may be about to drive into them).
             limit = self.member_forget_s if t.member else self.forget_s
             if t.missed > limit or self.time_s - t.last_seen > self._out_of_view_limit(t):
+                continue
+            if (
+                self.walker_forget_s is not None
+                and t.speed > WALKING_SPEED
+                and self.time_s - t.last_seen > self.walker_forget_s
+            ):
+                # Its last position is stale: a phantom there pushes joining spots outward
+                # and blocks the way (seed 156: one left 0.6 m from the spot, nearer than the
+                # camera detects anyone, so never seen missing).
                 continue
             # Two tracks closer than two people can stand are one person seen twice.
             twin = next(

@@ -157,6 +157,23 @@ def test_someone_walking_past_is_not_taken_into_the_group():
         assert group is not None and set(group["members"]) == expected, speed
 
 
+def test_someone_walking_is_forgotten_soon_after_last_seen():
+    from perception.wrapper import CONFIRM_SEEN, Track
+
+    env = make({"scene": {"outliers": [0, 0], "clutter": [0, 0], "formations": ["L-shaped"]}})
+    env.reset(seed=0)
+    # Both behind the robot, out of view, last seen a little longer ago than a walker is kept.
+    assert env.walker_forget_s is not None
+    a_while_ago = env.time_s - env.walker_forget_s - 0.5
+    walker = Track(np.array([-2.0, 0.5]), 0.0, 0.9, a_while_ago, seen=CONFIRM_SEEN + 5)
+    walker.speed = 0.8
+    standing = Track(np.array([-2.0, -1.5]), 0.0, 0.9, a_while_ago, seen=CONFIRM_SEEN + 5)
+    env.tracks = [walker, standing]
+    env.step(np.zeros(2, dtype=np.float32))
+    kept = [t.xy.tolist() for t in env.tracks]
+    assert [-2.0, -1.5] in kept and [-2.0, 0.5] not in kept
+
+
 def _members_left_behind(**options):
     """Tracks after one step with a member of the target group and a passer-by behind the
     robot (the odometry frame's -x), both last seen more than OUT_OF_VIEW_FORGET_S ago."""
