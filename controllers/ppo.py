@@ -6,9 +6,9 @@ layers that give the action mean, and the log standard deviation) as a policy fi
 * ``NAME.json``, the header: ``format`` (``"fjoin-ppo-mlp"``), ``version`` (5; versions 1
   to 4 still load: version 1 sees one raw frame), ``obs_size`` (65, the layout of
   :mod:`fjoin_env.observation`), ``frame_stack`` (how many observations the network sees,
-  oldest first), ``frame_lags`` (version 4: how many steps back each of them is, ascending
-  from 0; before, the ``frame_stack`` latest), ``features`` (what the network makes of one
-  observation, see :func:`frame_features`), ``net_arch`` (hidden layer widths),
+  oldest first), ``frame_lags`` (from version 4: how many steps back each of them is,
+  ascending from 0; before, the ``frame_stack`` latest), ``features`` (what the network
+  makes of one observation, see :func:`frame_features`), ``net_arch`` (hidden layer widths),
   ``activation`` (``"tanh"`` or ``"relu"``), ``shield`` (optional, default false: the
   network runs behind the clearance shield of :mod:`controllers.safety`), ``action``
   (``low``/``high`` the mean is clipped to; the env scales [-1, 1] to speeds itself;

@@ -128,11 +128,11 @@ def absorb(
     yaw = np.asarray(yaw, dtype=float).reshape(-1)
     grown = list(members)
     for part in others:
-        union = grown + [m for m in part if m not in grown]
-        if len(union) < 3 or len(union) == len(grown):
+        joining = [m for m in part if m not in grown]
+        union = grown + joining
+        if len(union) < 3 or not joining:
             continue
-        joining = xy[[m for m in part if m not in grown]]
-        gaps = np.hypot(*(joining[:, None, :] - xy[grown][None, :, :]).transpose(2, 0, 1))
+        gaps = np.hypot(*(xy[joining][:, None, :] - xy[grown][None, :, :]).transpose(2, 0, 1))
         if float(gaps.min()) > ABSORB_REACH:
             continue
         center = _ring_center(xy[union])
