@@ -93,13 +93,19 @@ def test_batches_and_bad_shapes():
         controller.predict(np.full(O.SIZE, np.nan))
 
 
-def test_dead_reckons_a_lost_group():
+def _lost_group(spot: tuple[float, float], center: tuple[float, float]):
+    """A controller that saw a group (its spot and centre in the robot frame) and now sees
+    nothing: the controller, its state and the empty observation."""
     controller = ScriptedJoinController()
-    obs = np.zeros(O.SIZE, dtype=np.float32)
-    obs[O.SPOT_KNOWN] = 1.0
-    obs[0:2], obs[2:4], obs[4:6] = (2.0, 1.0), (1.0, 0.0), (3.0, 1.0)
-    _, state = controller.predict(obs)
-    lost = np.zeros(O.SIZE, dtype=np.float32)
+    seen = np.zeros(O.SIZE, dtype=np.float32)
+    seen[O.SPOT_KNOWN] = 1.0
+    seen[0:2], seen[2:4], seen[4:6] = spot, (1.0, 0.0), center
+    _, state = controller.predict(seen)
+    return controller, state, np.zeros(O.SIZE, dtype=np.float32)
+
+
+def test_dead_reckons_a_lost_group():
+    controller, state, lost = _lost_group((2.0, 1.0), (3.0, 1.0))
     action, state = controller.predict(lost, state)
     # It turns toward where the group was (to its left).
     assert action[1] > 0 and math.isclose(state[0].center[1], 1.0, abs_tol=0.05)
@@ -120,12 +126,7 @@ def test_walks_to_a_new_viewpoint_after_a_fruitless_full_turn():
 def test_looks_round_when_the_group_is_not_where_it_was_last_seen():
     # Found on seed 5084: on its spot, the robot lost the pair beside it from view. Turning
     # toward the remembered bearing and overshooting it, back and forth, it never looked round.
-    controller = ScriptedJoinController()
-    seen = np.zeros(O.SIZE, dtype=np.float32)
-    seen[O.SPOT_KNOWN] = 1.0
-    seen[0:2], seen[2:4], seen[4:6] = (0.05, 0.0), (1.0, 0.0), (0.8, 0.0)
-    _, state = controller.predict(seen)
-    lost = np.zeros(O.SIZE, dtype=np.float32)
+    controller, state, lost = _lost_group((0.05, 0.0), (0.8, 0.0))
     turns, forward = [], []
     for _ in range(120):
         action, state = controller.predict(lost, state)
