@@ -321,15 +321,6 @@ class PerceptionObservation(gym.Wrapper):
             limit = self.member_forget_s if t.member else self.forget_s
             if t.missed > limit or self.time_s - t.last_seen > self._out_of_view_limit(t):
                 continue
-            if (
-                self.walker_forget_s is not None
-                and t.speed > WALKING_SPEED
-                and self.time_s - t.last_seen > self.walker_forget_s
-            ):
-                # Its last position is stale: a phantom there pushes joining spots outward
-                # and blocks the way (seed 156: one left 0.6 m from the spot, nearer than the
-                # camera detects anyone, so never seen missing).
-                continue
             # Two tracks closer than two people can stand are one person seen twice.
             twin = next(
                 (j for j in keep if np.hypot(*(self.tracks[j].xy - t.xy)) < MERGE_DISTANCE), None
@@ -344,10 +335,17 @@ class PerceptionObservation(gym.Wrapper):
     def _out_of_view_limit(self, track: Track) -> float:
         """How long [s] ``track`` is kept while the camera does not look at it."""
         if not track.member:
-            return OUT_OF_VIEW_FORGET_S
-        # Members stand in their conversation: one out of view is still there however long
-        # the robot has looked elsewhere (unless the options say otherwise).
-        return math.inf if self.member_out_of_view_s is None else self.member_out_of_view_s
+            limit = OUT_OF_VIEW_FORGET_S
+        else:
+            # Members stand in their conversation: one out of view is still there however
+            # long the robot has looked elsewhere (unless the options say otherwise).
+            limit = math.inf if self.member_out_of_view_s is None else self.member_out_of_view_s
+        if self.walker_forget_s is not None and track.speed > WALKING_SPEED:
+            # Someone walking has moved on: a phantom at their last position pushes joining
+            # spots outward and blocks the way (seed 156: one left 0.6 m from the spot,
+            # nearer than the camera detects anyone, so never seen missing).
+            return min(limit, self.walker_forget_s)
+        return limit
 
     def _in_view(self, xy: np.ndarray, pose: tuple[float, float, float], frame: Any) -> bool:
         """Whether the camera should see someone standing at ``xy``: in its field of view,
