@@ -1,5 +1,6 @@
 """The ``fjoin`` command end to end, with tiny counts: one JSON object on stdout each."""
 
+import csv
 import json
 
 import pytest
@@ -111,6 +112,13 @@ def test_evaluate_reports_overall_and_per_formation(tmp_path, capsys):
     for episode in failed:
         assert episode["seed"] == episode["episode"] and episode["formation"] in FORMATIONS
     assert (tmp_path / "trajectories.png").exists() and (tmp_path / "episodes.gif").exists()
+    with (tmp_path / "episodes.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert [int(r["seed"]) for r in rows] == list(range(6))
+    assert [r["formation"] for r in rows] == list(FORMATIONS)
+    assert sum(r["success"] == "True" for r in rows) == 6 - len(failed)
+    intruded = sum(int(r["ospace_intrusion_steps"]) > 0 for r in rows)
+    assert intruded == round(6 * report["overall"]["ospace_intrusion_rate"])
 
 
 def test_unknown_subcommands_and_options_are_rejected(capsys):

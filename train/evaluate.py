@@ -10,7 +10,8 @@ start positions are drawn all round the group (behind it and at the occluded 0-d
 included) with 0-3 outliers. Everything is seeded: the same command gives the same table.
 With ``--json`` the report also lists ``failed_episodes`` (index, seed, formation, whether it
 collided or entered the o-space, final position error); ``fjoin demo --seed S --formation F``
-replays a ``scripted`` one, frame by frame.
+replays a ``scripted`` one, frame by frame. ``--out`` gets the trajectory plots, the GIF and
+``episodes.csv``, one row per episode (:data:`EPISODE_COLUMNS`).
 """
 
 from __future__ import annotations
@@ -171,6 +172,31 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, float]:
     return out
 
 
+EPISODE_COLUMNS = (
+    "episode", "seed", "formation", "success", "collision", "ospace_intrusion_steps",
+    "personal_space_violations", "final_position_error", "heading_error_deg",
+    "stopping_distance_error", "approach_angle_deg", "path_length", "time_s",
+)  # fmt: skip
+
+
+def write_episodes_csv(
+    jobs: list[tuple[int, str, int]], episodes: list[dict[str, Any]], path: Path
+) -> Path:
+    """One row per episode (``EPISODE_COLUMNS``): what the report's rates and medians are
+    made of, for a user to sort, filter or replay (``fjoin demo --seed S --formation F``)."""
+    import csv
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(EPISODE_COLUMNS)
+        for (k, formation, _), episode in zip(jobs, episodes, strict=True):
+            info = episode["info"]
+            row = {"episode": k, "seed": episode["seed"], "formation": formation}
+            writer.writerow([row[c] if c in row else info[c] for c in EPISODE_COLUMNS])
+    return path
+
+
 def failure(k: int, formation: str, episode: dict[str, Any]) -> dict[str, Any]:
     """What a user needs to replay a failed episode and see at a glance how it failed."""
     info = episode["info"]
@@ -182,6 +208,13 @@ def failure(k: int, formation: str, episode: dict[str, Any]) -> dict[str, Any]:
         "ospace_intrusion": bool(info["ospace_intrusion_steps"] > 0),
         "final_position_error_m": float(info["final_position_error"]),
     }
+
+
+def episode_jobs(episodes: int, seed: int) -> list[tuple[int, str, int]]:
+    """``(k, formation, seed)`` of each episode: formation ``k mod 6``, seed ``seed + k``."""
+    from fjoin_env.formations import FORMATIONS
+
+    return [(k, FORMATIONS[k % len(FORMATIONS)], seed + k) for k in range(episodes)]
 
 
 def evaluate(
@@ -202,11 +235,9 @@ def evaluate(
     """
     from tqdm import tqdm
 
-    from fjoin_env.formations import FORMATIONS
-
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
-    jobs = [(k, FORMATIONS[k % len(FORMATIONS)], seed + k) for k in range(episodes)]
+    jobs = episode_jobs(episodes, seed)
     done: dict[int, dict[str, Any]] = {}
     runner = _EpisodeRunner(controller, policy, shield)  # a bad policy file fails here, first
     progress = tqdm(
@@ -385,6 +416,8 @@ def run(args: argparse.Namespace) -> int:
         shield=shield,
     )
     files = {"trajectories": str(plot_trajectories(episodes, args.out / "trajectories.png"))}
+    jobs = episode_jobs(args.episodes, args.seed)
+    files["episodes"] = str(write_episodes_csv(jobs, episodes, args.out / "episodes.csv"))
     if recorded:
         frames = [_gif_frame(f) for e in recorded for f in e["frames"][::GIF_STRIDE]]
         gif = args.out / "episodes.gif"
