@@ -38,8 +38,10 @@ class JoinEnv(gym.Env):
     take its place in the circle: stop on a socially correct joining spot, in the widest gap of
     the p-space ring at the members' own spacing, facing the o-space centre, without crossing
     the o-space, passing between members or bumping into anyone. As it arrives, the members
-    beside the spot step aside a little to open the circle (``accommodation`` in config).
-    See ``fjoin_env.formations`` for the layouts, the joining rule and the viewing angle.
+    beside the spot step aside a little to open the circle (``accommodation`` in config), and
+    their o-space moves with them: the o-space intrusion is judged against the ring as they
+    stand, while the joining spot stays where they make room. See ``fjoin_env.formations``
+    for the layouts, the joining rule and the viewing angle.
 
     ## Action Space
     ``Box(-1, 1, (2,), float32)``: forward speed command (1 = ``robot.max_speed`` 0.6 m/s,
@@ -278,6 +280,9 @@ class JoinEnv(gym.Env):
         moved = self.crowd.step(dt, x, y, self.nearest_spot, self.clutter_points)
         if moved:
             world.move_people(self.scene, moved)
+            if self.crowd.accommodated:
+                cx, cy, radius = self.crowd.target_ring()
+                self.rings[self.target_ring_index] = (cx, cy, radius - self.ospace_margin)
         self._extend_trail()
         self._update_geometry()
         rewards = self._reward_terms()
@@ -339,6 +344,7 @@ class JoinEnv(gym.Env):
             (float(r.center[0]), float(r.center[1]), r.radius - self.ospace_margin)
             for r in self.scene.groups
         ]
+        self.target_ring_index = self.scene.target_group  # its ring follows accommodation
         self.target_spots = [tuple(float(v) for v in spot) for spot in g.spots]
         self.target_center = cx, cy = (float(g.center[0]), float(g.center[1]))
         # Each spot's distance to the o-space centre, for the stopping-distance error.

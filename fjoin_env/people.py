@@ -81,6 +81,7 @@ class Crowd:
             if o.kind != "wall"
         ]
         self.shifted = False
+        self.accommodated: list[int] = []  # members who stepped aside this step
         self._beside_cache: dict[tuple[float, float], list] = {}
         center = s.target.center if s.groups else (math.nan, math.nan)
         self.target_center = (float(center[0]), float(center[1]))
@@ -145,13 +146,29 @@ class Crowd:
         if self.turning:
             self._turn_heads(self.head_rate * dt)
         moved = self._walk(dt, robot_x, robot_y, obstacle_points) if self.walker_list else []
-        if spot is not None and self.accommodate:
-            moved += self._accommodate(dt, robot_x, robot_y, spot)
+        self.accommodated = (
+            self._accommodate(dt, robot_x, robot_y, spot)
+            if spot is not None and self.accommodate
+            else []
+        )
+        moved += self.accommodated
         # Someone in a conversation moved: the heads that follow them need new targets.
         if moved and not self.stale_targets:
             talking = self.talking
             self.stale_targets = any(talking[i] for i in moved)
         return moved
+
+    def target_ring(self) -> tuple[float, float, float]:
+        """The target group's o-space as its members stand now: centre (x, y) and ring radius [m].
+
+        Members stepping aside carry their o-space with them: its centre moves by their mean
+        step from home and its radius is their mean distance from it.
+        """
+        members = self.scene.target.members
+        now = self.scene.positions[members]
+        center = self.scene.target.center + (now - self.home[members]).mean(axis=0)
+        radius = float(np.hypot(*(now - center).T).mean())
+        return float(center[0]), float(center[1]), radius
 
     @property
     def heads_settled(self) -> bool:

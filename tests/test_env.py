@@ -297,6 +297,38 @@ def test_accommodation_opens_the_circle():
     assert (np.hypot(*(env.scene.positions - spot).T) >= np.hypot(*(before - spot).T) - 1e-9).all()
 
 
+def test_the_ospace_moves_with_the_members_making_room():
+    # A side-by-side pair steps back as the robot takes its spot in front of them: their
+    # shared space goes back with them, and the robot stepping in after them intrudes only
+    # when it enters that space where it now is.
+    scene = scene_with_robot_at(lambda s: s.target.spots[0], formations=["side-by-side"])
+    g = scene.target
+    home, center, spot = scene.positions[g.members].copy(), g.center.copy(), g.spots[0][:2]
+    margin = default_config()["social"]["ospace_margin"]
+    env = JoinEnv(config={"success": {"position_tolerance": 0.0}})
+    env.reset(seed=0, options={"scene": scene})
+    for _ in range(20):
+        _, _, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+    now = env.scene.positions[g.members]
+    moved = center + (now - home).mean(axis=0)
+    cx, cy, inner = env.rings[scene.target_group]
+    np.testing.assert_allclose((cx, cy), moved, atol=1e-12)
+    assert inner == pytest.approx(np.hypot(*(now - moved).T).mean() - margin)
+    assert np.hypot(*(moved - spot)) > np.hypot(*(center - spot)) + 0.05
+    assert info["ospace_intrusion_steps"] == 0
+    old_first = new_first = None
+    for step in range(40):  # creep toward the pair
+        _, _, _, _, info = env.step(np.array([0.1, 0.0], dtype=np.float32))
+        x, y, _ = env.pose
+        if old_first is None and np.hypot(x - center[0], y - center[1]) < g.radius - margin:
+            old_first = step
+        if new_first is None and info["ospace_intrusion_steps"] > 0:
+            new_first = step
+            cx, cy, inner = env.rings[scene.target_group]
+            assert np.hypot(x - cx, y - cy) < inner
+    assert old_first is not None and new_first is not None and new_first > old_first
+
+
 def walkers_among_clutter(seed: int) -> JoinEnv:
     env = JoinEnv(
         config={
