@@ -307,9 +307,10 @@ class GroundProjector:
                 centre = np.median(points[body, :2] + SURFACE_TO_CENTRE * flat, axis=0)
                 source = "depth"
         if not source:
-            centre, source = self._plane_position(kp, ok)
-            if centre is None:
+            on_plane, source = self._plane_position(kp, ok)
+            if on_plane is None:
                 return None
+            centre = on_plane
         yaw = self._facing(kp, ok, depth, centre) if facing else 0.0
         return PersonEstimate(
             np.asarray(centre, dtype=float),

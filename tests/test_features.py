@@ -246,9 +246,14 @@ def test_known_view_yaws_and_encodings_give_the_same_features(orientation, encod
     np.testing.assert_array_equal(pose_encoding, single_pose_encoding(kp))
     np.testing.assert_array_equal(boxes, pose_boxes(kp))
     cached = Group(kp, view_yaw=view_yaw, pose_encoding=pose_encoding, pose_boxes=boxes)
-    np.testing.assert_array_equal(enc.transform([cached]), enc.transform([Group(kp)]))
+    # The same to rounding: a batch of poses and one group's poses may round differently
+    # (1e-15 apart on a machine set up on 2026-12-22; bit-equal on the one before).
+    same = {"rtol": 0.0, "atol": 1e-12}
+    np.testing.assert_allclose(enc.transform([cached]), enc.transform([Group(kp)]), **same)
     two = [cached, Group(kp[:3], pose_encoding=pose_encoding[:3], pose_boxes=boxes[:3])]
-    np.testing.assert_array_equal(enc.transform(two), enc.transform([Group(kp), Group(kp[:3])]))
+    np.testing.assert_allclose(
+        enc.transform(two), enc.transform([Group(kp), Group(kp[:3])]), **same
+    )
     with pytest.raises(ValueError, match="view yaws"):
         Group(kp, view_yaw=view_yaw[:1])
     with pytest.raises(ValueError, match="pose_encoding"):

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from _pinned import assert_pinned
+from _pinned import assert_pinned, library_versions, skip_unless_recorded_libraries
 
 PINNED = Path(__file__).resolve().parent / "data" / "groups_pinned.json"
 
@@ -130,7 +130,13 @@ def _run() -> dict[str, Any]:
             cv.append(f"{dataset}/{fold} {hashlib.sha256(text).hexdigest()}")
     tracker = GroupTracker()
     tracked = [_summary(tracker.update(xy[:, 0], xy[:, 1], th, ids)) for xy, th, ids in _tracks()]
-    return {"inputs": _inputs_digest(scenes), "detect": detected, "cv": cv, "tracker": tracked}
+    return {
+        "versions": library_versions(),
+        "inputs": _inputs_digest(scenes),
+        "detect": detected,
+        "cv": cv,
+        "tracker": tracked,
+    }
 
 
 @pytest.fixture(scope="module")
@@ -140,6 +146,7 @@ def runs() -> tuple[dict[str, Any], dict[str, Any]]:
 
 def test_the_pinned_scenes_are_the_recorded_ones(runs):
     pinned, now = runs
+    skip_unless_recorded_libraries(pinned)
     assert now["inputs"] == pinned["inputs"], (
         "the generated scenes changed (fjoin_env, not the detector): re-record "
         "tests/data/groups_pinned.json from the code before the change"

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from _pinned import assert_pinned
+from _pinned import assert_pinned, library_versions, skip_unless_recorded_libraries
 
 PINNED = Path(__file__).resolve().parent / "data" / "perceiver_pinned.json"
 
@@ -96,6 +96,7 @@ def _run() -> dict[str, Any]:
     world = Perceiver(camera.intrinsics, mount)
     crf = Perceiver(camera.intrinsics, mount, grouping="crf")
     return {
+        "versions": library_versions(),
         "inputs": _inputs_digest(frames),
         "world": [_summary(world.from_detections(d, depth)) for _, d, depth in frames],
         "crf": [_summary(crf.from_detections(d, depth)) for _, d, depth in frames],
@@ -113,6 +114,7 @@ def runs() -> tuple[dict[str, Any], dict[str, Any]]:
 
 def test_the_pinned_frames_are_the_recorded_ones(runs):
     pinned, now = runs
+    skip_unless_recorded_libraries(pinned)
     assert now["inputs"] == pinned["inputs"], (
         "the rendered frames or their detections changed (fjoin_env or the detector, not the "
         "Perceiver): re-record tests/data/perceiver_pinned.json from the code before the change"
