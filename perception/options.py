@@ -22,6 +22,8 @@ OPTIONS: dict[str, bool] = {
     "obstacle_memory_s": False,
     "member_out_of_view_s": True,
     "walker_forget_s": True,
+    "settled_blend": False,
+    "target_hold_s": True,
 }
 
 
@@ -38,8 +40,9 @@ def option_number(name: str, value: Any) -> float:
 
 def check_options(options: Mapping[str, Any]) -> dict[str, float | None]:
     """``options`` as keyword arguments of :class:`PerceptionObservation`, checked: an
-    unknown name, or a value that is not a finite number >= 0 (``blend`` at most 1; ``None``
-    where :data:`OPTIONS` allows it), is a ``ValueError`` naming it."""
+    unknown name, or a value that is not a finite number >= 0 (``blend`` and
+    ``settled_blend`` at most 1; ``None`` where :data:`OPTIONS` allows it), is a
+    ``ValueError`` naming it."""
     if not isinstance(options, Mapping):
         raise ValueError(f"perception options must be a mapping, got {type(options).__name__}")
     unknown = sorted(set(options) - set(OPTIONS))
@@ -54,7 +57,7 @@ def check_options(options: Mapping[str, Any]) -> dict[str, float | None]:
             checked[name] = None
             continue
         number = option_number(name, value)
-        if name == "blend" and number > 1:
+        if name in ("blend", "settled_blend") and number > 1:
             raise ValueError(f"perception option {name} must be in [0, 1], got {value!r}")
         checked[name] = number
     return checked

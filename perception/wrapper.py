@@ -23,7 +23,14 @@ keeps a *map* in the odometry frame (the env's ``odometry``: the robot's start p
   from earlier viewpoints still count, except people walking (a track that moved faster than
   ``WALKING_SPEED`` over its last ``SPEED_WINDOW_S``: a conversation stands still, and a
   passer-by facing the group would otherwise join its ring); the target group is the one
-  nearest the previous target's centre (the nearest well-seen group at first).
+  nearest the previous target's centre (the nearest well-seen group at first). While the
+  detector puts none of the target's members in a group but tracks them all, the target is
+  kept as last found, for at most ``target_hold_s`` (``None``: as long as that lasts; 0: not
+  kept, as PPO policy files up to version 5 were trained behind).
+* **Centre and spot** of the target group are smoothed over frames, the more the closer the
+  robot is to its spot (it sees less of the group there); while every member is in the frame
+  a new estimate keeps at least ``settled_blend`` of the weight it has far off (0: frozen on
+  the spot, as PPO policy files up to version 5 were trained behind).
 * **Spots looked at**: a candidate joining spot the camera sees taken (its depth is someone
   standing there: a member perception had missed) is ruled out for ``TAKEN_MEMORY_S``; one
   it has seen free (it saw past it) is preferred over one it has never looked at.
@@ -58,7 +65,7 @@ from fjoin_env.formations import (
     viewing_bin,
 )
 from perception.ground import CameraMount
-from perception.groups import GroupParams, detect
+from perception.groups import DetectedGroup, GroupParams, detect
 from perception.options import OPTIONS, check_options
 from perception.ospace import absorb, ospace_center
 from perception.perceiver import Perceiver, SceneEstimate
@@ -162,6 +169,8 @@ class PerceptionObservation(gym.Wrapper):
         group_params: GroupParams | None = None,
         member_out_of_view_s: float | None = None,
         walker_forget_s: float | None = 2.0,
+        settled_blend: float = 0.3,
+        target_hold_s: float | None = None,
     ) -> None:
         super().__init__(env)
         check_options(
@@ -173,6 +182,8 @@ class PerceptionObservation(gym.Wrapper):
                 "obstacle_memory_s": obstacle_memory_s,
                 "member_out_of_view_s": member_out_of_view_s,
                 "walker_forget_s": walker_forget_s,
+                "settled_blend": settled_blend,
+                "target_hold_s": target_hold_s,
             }
         )
         base = cast("JoinEnv", env.unwrapped)
@@ -195,6 +206,8 @@ class PerceptionObservation(gym.Wrapper):
         self.obstacle_memory_s = obstacle_memory_s
         self.member_out_of_view_s = member_out_of_view_s
         self.walker_forget_s = walker_forget_s
+        self.settled_blend = settled_blend
+        self.target_hold_s = target_hold_s
         self.group_params = group_params or GroupParams()
         self.observation_space = O.vector_space(self.max_range)
         self.rng = np.random.default_rng(0)
@@ -209,6 +222,8 @@ class PerceptionObservation(gym.Wrapper):
         self.obstacles: dict[tuple[int, int], tuple[float, float, float]] = {}
         self.target_center: np.ndarray | None = None
         self.target_members: set[int] = set()
+        self.members_in_frame = False  # every member of the target group seen this frame
+        self.target_found_s = 0.0  # [s] when the detector last found the target group
         self.spot: np.ndarray | None = None
         self.candidate: np.ndarray | None = None  # a far new spot estimate being confirmed
         self.candidate_frames = 0
@@ -440,6 +455,11 @@ class PerceptionObservation(gym.Wrapper):
         found = detect(
             xy_all[confirmed, 0], xy_all[confirmed, 1], yaw_all[confirmed], self.group_params
         )
+        held = self._held_target(confirmed, found.groups)
+        if held is None:
+            self.target_found_s = self.time_s
+        else:
+            found.groups.append(held)
         if not found.groups:
             return None
         for g in found.groups:
@@ -459,6 +479,7 @@ class PerceptionObservation(gym.Wrapper):
         others += [[m] for m in confirmed if m not in grouped]
         members = absorb(xy, yaw, [int(m) for m in g.members], others)
         center = ospace_center(xy[members], yaw[members], np.asarray(g.center, dtype=float))
+        self.members_in_frame = all(self.tracks[m].last_seen >= self.time_s for m in members)
         if self.target_center is not None and np.hypot(*(center - self.target_center)) < 1.0:
             # One frame's centre is noisy (it rests on estimated orientations): smooth it, and
             # the more, the closer the robot is to its spot (it sees less of the group there).
@@ -477,6 +498,30 @@ class PerceptionObservation(gym.Wrapper):
             "confidence": float(conf[members].mean()) * fresh,
             "members": members,
         }
+
+    def _held_target(
+        self, confirmed: list[int], groups: list[DetectedGroup]
+    ) -> DetectedGroup | None:
+        """The target group as last found (indices into ``confirmed``), while the detector
+        puts none of its members in any group but every one of them is still tracked, for at
+        most ``target_hold_s``.
+
+        From close by, a side-by-side pair's facings look parallel and vote for no shared
+        space: on its spot the robot lost the pair for 10 s, and its search walked into them
+        (seed 5103).
+        """
+        members = self.target_members
+        if self.target_center is None or len(members) < 2 or not members <= set(confirmed):
+            return None
+        if (
+            self.target_hold_s is not None
+            and self.time_s - self.target_found_s >= self.target_hold_s
+        ):
+            return None
+        if any(members & {confirmed[i] for i in g.members} for g in groups):
+            return None
+        rows = np.array(sorted(confirmed.index(m) for m in members))
+        return DetectedGroup(rows, np.asarray(self.target_center, dtype=float), 0.0, 0.0)
 
     def _clear_of_everyone(self, spots: np.ndarray, center: np.ndarray) -> np.ndarray:
         """Push spots outward until clear of every tracked person, not only the members found
@@ -497,10 +542,18 @@ class PerceptionObservation(gym.Wrapper):
         return out
 
     def _closeness(self) -> float:
-        """1 far from the chosen spot, falling to 0 on it."""
+        """1 far from the chosen spot, falling to 0 on it; to ``settled_blend`` on it while
+        every member is in this frame.
+
+        Near the spot the camera sees little of the group, so estimates there move the centre
+        and the spot ever less. Frozen, though, they keep the error they had when the robot
+        came close (an L-shaped pair's centre 0.2 m off, its members tracked to 5 cm), so a
+        frame that shows every member still counts for a share.
+        """
         if self.spot is None:
             return 1.0
-        return min(1.0, float(np.hypot(*(self._pose_xy - self.spot))) / SPOT_LOCK_DISTANCE)
+        near = min(1.0, float(np.hypot(*(self._pose_xy - self.spot))) / SPOT_LOCK_DISTANCE)
+        return max(near, self.settled_blend) if self.members_in_frame else near
 
     def _smoothed_spot(
         self, spots: np.ndarray, center: np.ndarray, robot_xy: tuple[float, float]

@@ -214,6 +214,7 @@ def test_how_long_members_are_kept_out_of_view_is_an_option():
         ({"forget": 3.0}, "unknown perception option.*'forget'"),
         ({"forget_s": -1.0}, "forget_s must be finite and >= 0"),
         ({"blend": 1.5}, r"blend must be in \[0, 1\]"),
+        ({"settled_blend": 2.0}, r"settled_blend must be in \[0, 1\]"),
         ({"match_gate": None}, "match_gate must be a number"),
         ({"member_forget_s": "30"}, "member_forget_s must be a number"),
         ({"obstacle_memory_s": float("nan")}, "obstacle_memory_s must be finite"),
@@ -231,3 +232,62 @@ def test_bad_wrapper_options_are_named(options, message):
         "forget_s": 2.0,
         "blend": 0.5,
     }
+
+
+def _center_moves_on_the_spot(**options):
+    """How far the smoothed o-space centre moves in one frame toward a fresh estimate 0.3 m
+    away, with the robot on its spot and both members of a pair seen in that frame."""
+    from perception.wrapper import CONFIRM_SEEN, Track
+
+    env = make({"scene": {"outliers": [0, 0], "clutter": [0, 0], "formations": ["L-shaped"]}})
+    env = PerceptionObservation(env.env, **options)
+    env.reset(seed=0)
+    # An L-shaped pair 2 m ahead; the centre closes their square, 0.6 m further on.
+    env.tracks = [
+        Track(np.array([2.0, 0.6]), -np.pi / 4, 0.9, env.time_s, seen=CONFIRM_SEEN + 5),
+        Track(np.array([2.0, -0.6]), np.pi / 4, 0.9, env.time_s, seen=CONFIRM_SEEN + 5),
+    ]
+    fresh = env._target_group()
+    assert fresh is not None
+    old = fresh["center"] + np.array([0.0, 0.3])
+    env.target_center, env.target_members = old.copy(), {0, 1}
+    env.spot = env._pose_xy.copy()  # on the spot
+    group = env._target_group()
+    assert group is not None
+    return float(np.hypot(*(group["center"] - old)))
+
+
+def test_estimates_keep_settling_on_the_spot_while_the_group_is_in_view():
+    # Frozen on the spot, an L-shaped pair's centre kept the 0.2 m error it had when the robot
+    # came close, though both members were tracked to 5 cm (seed 5128).
+    from perception.wrapper import CENTER_BLEND
+
+    assert _center_moves_on_the_spot() == pytest.approx(0.3 * CENTER_BLEND * 0.3, abs=1e-6)
+    # As PPO policy files up to version 5 were trained behind: frozen.
+    assert _center_moves_on_the_spot(settled_blend=0.0) == pytest.approx(0.0, abs=1e-9)
+
+
+def _parallel_pair_after_losing_it(**options):
+    """The target group ``_target_group`` reports for a side-by-side pair that looks parallel
+    from close by (the detector groups no one), after it was found."""
+    from perception.wrapper import CONFIRM_SEEN, Track
+
+    env = make({"scene": {"outliers": [0, 0], "clutter": [0, 0], "formations": ["L-shaped"]}})
+    env = PerceptionObservation(env.env, **options)
+    env.reset(seed=0)
+    env.tracks = [
+        Track(np.array([1.6, 0.55]), np.pi, 0.9, env.time_s, seen=CONFIRM_SEEN + 5),
+        Track(np.array([1.6, -0.55]), np.pi, 0.9, env.time_s, seen=CONFIRM_SEEN + 5),
+    ]
+    env.target_center, env.target_members = np.array([1.0, 0.0]), {0, 1}
+    return env._target_group()
+
+
+def test_a_target_the_detector_loses_is_kept_while_its_members_are_tracked():
+    # Lost on its spot for 10 s, the robot's search walked into the pair (seed 5103).
+    group = _parallel_pair_after_losing_it()
+    assert group is not None and sorted(group["members"]) == [0, 1]
+    # Side by side: the shared space in front of them (toward the robot), square to their line.
+    assert group["center"][0] < 1.6 and abs(group["center"][1]) < 0.05
+    # As PPO policy files up to version 5 were trained behind: lost with the detector.
+    assert _parallel_pair_after_losing_it(target_hold_s=0.0) is None
