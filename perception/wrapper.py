@@ -521,7 +521,8 @@ class PerceptionObservation(gym.Wrapper):
         if any(members & {confirmed[i] for i in g.members} for g in groups):
             return None
         rows = np.array(sorted(confirmed.index(m) for m in members))
-        return DetectedGroup(rows, np.asarray(self.target_center, dtype=float), 0.0, 0.0)
+        center = np.asarray(self.target_center, dtype=float)
+        return DetectedGroup(members=rows, center=center, radius=0.0, cost=0.0)  # not scored
 
     def _clear_of_everyone(self, spots: np.ndarray, center: np.ndarray) -> np.ndarray:
         """Push spots outward until clear of every tracked person, not only the members found

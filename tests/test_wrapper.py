@@ -8,9 +8,9 @@ from fjoin_env.env import JoinEnv
 from perception.wrapper import PerceptionObservation
 
 
-def make(seed_cfg=None):
+def make(seed_cfg=None, **options):
     cfg = {"scene": {"outliers": [0, 1], "clutter": [0, 1]}}
-    return PerceptionObservation(JoinEnv(observation="ego", config=seed_cfg or cfg))
+    return PerceptionObservation(JoinEnv(observation="ego", config=seed_cfg or cfg), **options)
 
 
 def test_observations_fill_the_oracle_layout_and_stay_in_space():
@@ -239,8 +239,8 @@ def _center_moves_on_the_spot(**options):
     away, with the robot on its spot and both members of a pair seen in that frame."""
     from perception.wrapper import CONFIRM_SEEN, Track
 
-    env = make({"scene": {"outliers": [0, 0], "clutter": [0, 0], "formations": ["L-shaped"]}})
-    env = PerceptionObservation(env.env, **options)
+    pair = {"scene": {"outliers": [0, 0], "clutter": [0, 0], "formations": ["L-shaped"]}}
+    env = make(pair, **options)
     env.reset(seed=0)
     # An L-shaped pair 2 m ahead; the centre closes their square, 0.6 m further on.
     env.tracks = [
@@ -272,8 +272,8 @@ def _parallel_pair_after_losing_it(**options):
     from close by (the detector groups no one), after it was found."""
     from perception.wrapper import CONFIRM_SEEN, Track
 
-    env = make({"scene": {"outliers": [0, 0], "clutter": [0, 0], "formations": ["L-shaped"]}})
-    env = PerceptionObservation(env.env, **options)
+    pair = {"scene": {"outliers": [0, 0], "clutter": [0, 0], "formations": ["L-shaped"]}}
+    env = make(pair, **options)
     env.reset(seed=0)
     env.tracks = [
         Track(np.array([1.6, 0.55]), np.pi, 0.9, env.time_s, seen=CONFIRM_SEEN + 5),
