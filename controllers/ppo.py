@@ -17,7 +17,8 @@ layers that give the action mean, and the log standard deviation) as a policy fi
   arguments of :class:`perception.wrapper.PerceptionObservation` the policy was trained
   behind, so that it is evaluated behind the same; versions 1 and 2 predate the key and were
   trained behind :data:`LEGACY_PERCEPTION`, versions up to 4 behind
-  :data:`BEFORE_VERSION_5`, up to 5 behind :data:`BEFORE_VERSION_6`), ``weights_sha256``
+  :data:`BEFORE_VERSION_5`, up to 5 behind :data:`BEFORE_VERSION_6`, up to 6 behind
+  :data:`BEFORE_VERSION_7`), ``weights_sha256``
   (of the ``.npz``) and ``training`` (the configuration, wall and CPU time, the measured
   figures).
 * ``NAME.npz``, the arrays, loaded with ``allow_pickle=False``: ``obs_scale`` (65 factors one
@@ -48,12 +49,13 @@ from fjoin_env import observation as O
 from perception.options import check_options, option_number
 
 FORMAT = "fjoin-ppo-mlp"
-VERSION = 6
+VERSION = 7
 # version 1: one raw frame, no "frame_stack" or "features" keys; 1 and 2: no "perception";
 # 1 to 3: no "frame_lags" (the frame_stack latest observations); 1 to 4: perception had no
 # "walker_forget_s" (walkers kept like anyone else); 1 to 5: no "settled_blend" (estimates
-# frozen on the spot) nor "target_hold_s" (a target group the detector loses is lost)
-READABLE_VERSIONS = (1, 2, 3, 4, 5, 6)
+# frozen on the spot) nor "target_hold_s" (a target group the detector loses is lost); 1 to 6:
+# no "side_by_side_within_deg" (pairs side by side within recognise's 45 deg)
+READABLE_VERSIONS = (1, 2, 3, 4, 5, 6, 7)
 # [steps] a bound on how far back a network looks: the registered episodes last 600 steps,
 # and every frame stacked before an episode's start is its first observation.
 MAX_FRAME_LAG = 1000
@@ -64,6 +66,7 @@ LEGACY_PERCEPTION: dict[str, float | None] = {"member_out_of_view_s": 30.0}
 # Options perception gained after version 4, as files up to then were trained: without them.
 BEFORE_VERSION_5: dict[str, float | None] = {"walker_forget_s": None}
 BEFORE_VERSION_6: dict[str, float | None] = {"settled_blend": 0.0, "target_hold_s": 0.0}
+BEFORE_VERSION_7: dict[str, float | None] = {"side_by_side_within_deg": 45.0}
 ACTIVATIONS = ("tanh", "relu")
 FEATURES = ("raw", "polar", "polar_handed")
 ACTION_SIZE = 2
@@ -471,6 +474,8 @@ def load_policy(
         perception = {**BEFORE_VERSION_5, **perception}
     if header["version"] < 6:
         perception = {**BEFORE_VERSION_6, **perception}
+    if header["version"] < 7:
+        perception = {**BEFORE_VERSION_7, **perception}
     if not isinstance(header.get("weights_sha256"), str):
         raise PolicyFileError(
             f"{header_path} has no weights_sha256 (the checksum of {arrays_path.name})"

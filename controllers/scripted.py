@@ -52,6 +52,7 @@ ALIGNED = math.radians(3.0)  # [rad]
 EXPLORE_STEPS = 30  # [steps] of walking to a new viewpoint (about 1.5 m)
 EXPLORE_KEEP_AWAY = 2.0  # [m] exploring heads for people farther than this
 CONTROL_DT = 0.1  # [s] the env's step, for dead reckoning
+BEHIND = math.radians(150.0)  # [rad] a heading this far round is behind the robot
 
 
 @dataclass
@@ -292,6 +293,12 @@ class ScriptedJoinController:
         forward = speed / self.max_speed if abs(bearing) < math.radians(75) else 0.0
         if forward > 0.0 and not clear_ahead(obs, speed):
             forward = 0.0
+        turning = float(obs[O.VELOCITY.start + 1])
+        if abs(bearing) > BEHIND and turning * bearing < 0.0:
+            # Behind the robot, the heading flips between +pi and -pi as it turns (a person or
+            # an obstacle pushing it round is enough): keep turning the way it is turning, or it
+            # turns back and forth on the spot until it gives up the way round (seed 5016).
+            bearing -= math.copysign(2.0 * math.pi, bearing)
         return np.array([forward, self._turn(bearing)], dtype=np.float32)
 
     def _turn(self, angle: float) -> float:

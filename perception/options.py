@@ -24,6 +24,7 @@ OPTIONS: dict[str, bool] = {
     "walker_forget_s": True,
     "settled_blend": False,
     "target_hold_s": True,
+    "side_by_side_within_deg": False,
 }
 
 
@@ -41,8 +42,8 @@ def option_number(name: str, value: Any) -> float:
 def check_options(options: Mapping[str, Any]) -> dict[str, float | None]:
     """``options`` as keyword arguments of :class:`PerceptionObservation`, checked: an
     unknown name, or a value that is not a finite number >= 0 (``blend`` and
-    ``settled_blend`` at most 1; ``None`` where :data:`OPTIONS` allows it), is a
-    ``ValueError`` naming it."""
+    ``settled_blend`` at most 1, ``side_by_side_within_deg`` below 135; ``None`` where
+    :data:`OPTIONS` allows it), is a ``ValueError`` naming it."""
     if not isinstance(options, Mapping):
         raise ValueError(f"perception options must be a mapping, got {type(options).__name__}")
     unknown = sorted(set(options) - set(OPTIONS))
@@ -59,5 +60,8 @@ def check_options(options: Mapping[str, Any]) -> dict[str, float | None]:
         number = option_number(name, value)
         if name in ("blend", "settled_blend") and number > 1:
             raise ValueError(f"perception option {name} must be in [0, 1], got {value!r}")
+        if name == "side_by_side_within_deg" and number >= 135:
+            # Facings 135 deg or more apart are face to face, whatever this says.
+            raise ValueError(f"perception option {name} must be below 135, got {value!r}")
         checked[name] = number
     return checked

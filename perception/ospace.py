@@ -9,11 +9,12 @@ depth) say more than their estimated orientations:
 * **Three or more members** stand on the p-space ring round the o-space (Kendon): the centre
   is the centre of the circle through them (algebraic least-squares fit), kept when the
   members face it (all but one: someone seen from behind has the poorest orientation).
-* **Two members** are told apart by the angle between their facings
-  (:func:`fjoin_env.formations.recognise`): face to face, the centre is between them;
-  at right angles (L-shaped), it closes the square: on their bisector, half their distance
-  from their midpoint, on the side they face; side by side, it is the shared space
-  ``SIDE_BY_SIDE_DEPTH`` in front of their midpoint, square to the line through them.
+* **Two members** are told apart by the angle between their facings: opposed (135 deg or
+  more, as :func:`fjoin_env.formations.recognise` says), the centre is between them; at
+  right angles (L-shaped), it closes the square: on their bisector, half their distance
+  from their midpoint, on the side they face; side by side (facings at most
+  ``SIDE_BY_SIDE_WITHIN_DEG`` apart), it is the shared space ``SIDE_BY_SIDE_DEPTH`` in front
+  of their midpoint, square to the line through them.
 
 A ring that does not fit (wider than ``MAX_RING``, members facing away from it) or a pair's
 centre far from the votes' keeps the detector's centre.
@@ -25,8 +26,6 @@ import math
 
 import numpy as np
 
-from fjoin_env.formations import recognise
-
 # [m] shared space in front of a side-by-side pair. Pairs keep 0.45-0.65 m, and nothing seen
 # tells which: erring deep puts the joining spot a little too far out (polite), erring
 # shallow puts it inside the o-space (an intrusion), so the estimate sits in the deep half.
@@ -34,13 +33,25 @@ SIDE_BY_SIDE_DEPTH = 0.6
 MAX_RING = 2.5  # [m] a fitted ring wider than this is not a conversation circle
 FACING_LIMIT = math.radians(60.0)  # [rad] members must face the fitted centre within this
 MAX_SHIFT = 0.8  # [m] a pair's centre this far from the votes' is not trusted
+# [deg] facings this close make a side-by-side pair, not an L. Pairs side by side turn 20-40
+# deg to each other, L-shaped ones 90, and estimated facings are 10-20 deg off; recognise's
+# 45 deg reads many a side-by-side pair as an L, whose centre, half their distance out, puts
+# the spot 0.3-0.4 m inside the o-space, where the opposite mistake puts it 0.1-0.2 m out.
+SIDE_BY_SIDE_WITHIN_DEG = 65.0
+FACE_TO_FACE_FROM = math.radians(135.0)  # [rad] recognise's: facings this far apart oppose
 
 
-def ospace_center(xy: np.ndarray, yaw: np.ndarray, votes_center: np.ndarray) -> np.ndarray:
+def ospace_center(
+    xy: np.ndarray,
+    yaw: np.ndarray,
+    votes_center: np.ndarray,
+    side_by_side_within_deg: float = SIDE_BY_SIDE_WITHIN_DEG,
+) -> np.ndarray:
     """The o-space centre (2,) of a group with members at ``xy`` (n, 2) facing ``yaw`` (n,).
 
     ``votes_center`` is the detector's estimate; it is returned unchanged when the geometry
     cannot do better (one member, a degenerate fit, members not facing the fitted centre).
+    A pair whose facings are at most ``side_by_side_within_deg`` apart is side by side.
     """
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
     yaw = np.asarray(yaw, dtype=float).reshape(-1)
@@ -52,7 +63,7 @@ def ospace_center(xy: np.ndarray, yaw: np.ndarray, votes_center: np.ndarray) -> 
     if len(xy) == 2:
         # Which of the three pair shapes, and on which side, is all the facings decide; a
         # pair's centre far from the votes means they decided wrong.
-        pair_center = _pair_center(xy, yaw)
+        pair_center = _pair_center(xy, yaw, math.radians(side_by_side_within_deg))
         if math.hypot(*(pair_center - votes_center)) > MAX_SHIFT:
             return votes_center
         return pair_center
@@ -62,23 +73,23 @@ def ospace_center(xy: np.ndarray, yaw: np.ndarray, votes_center: np.ndarray) -> 
     return center
 
 
-def _pair_center(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+def _pair_center(xy: np.ndarray, yaw: np.ndarray, side_by_side_within: float) -> np.ndarray:
     midpoint = xy.mean(axis=0)
     facing = np.array([np.cos(yaw).sum(), np.sin(yaw).sum()])
-    kind = recognise(xy, yaw, midpoint)
-    if kind == "face-to-face":
+    between = abs(math.remainder(float(yaw[0] - yaw[1]), 2.0 * math.pi))
+    if between >= FACE_TO_FACE_FROM:
         return midpoint
     # Side by side and L-shaped, the centre lies off the members' line on the side they face;
     # the line itself (from positions) gives that direction better than their facings do.
-    between = xy[1] - xy[0]
-    normal = np.array([-between[1], between[0]])
+    line = xy[1] - xy[0]
+    normal = np.array([-line[1], line[0]])
     normal /= max(1e-9, float(np.hypot(*normal)))
     if normal @ facing < 0.0:
         normal = -normal
-    if kind == "side-by-side":
+    if between <= side_by_side_within:
         return midpoint + SIDE_BY_SIDE_DEPTH * normal
     # L-shaped: the members and the centre make a right isosceles triangle.
-    return midpoint + 0.5 * float(np.hypot(*between)) * normal
+    return midpoint + 0.5 * float(np.hypot(*line)) * normal
 
 
 def _ring_center(xy: np.ndarray) -> np.ndarray | None:

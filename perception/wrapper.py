@@ -27,6 +27,9 @@ keeps a *map* in the odometry frame (the env's ``odometry``: the robot's start p
   detector puts none of the target's members in a group but tracks them all, the target is
   kept as last found, for at most ``target_hold_s`` (``None``: as long as that lasts; 0: not
   kept, as PPO policy files up to version 5 were trained behind).
+* **A pair's shape**, for its o-space centre (:func:`perception.ospace.ospace_center`): side
+  by side while the members' facings are at most ``side_by_side_within_deg`` apart (45: as
+  PPO policy files up to version 6 were trained behind, ``recognise``'s rule).
 * **Centre and spot** of the target group are smoothed over frames, the more the closer the
   robot is to its spot (it sees less of the group there); while every member is in the frame
   a new estimate keeps at least ``settled_blend`` of the weight it has far off (0: frozen on
@@ -67,7 +70,7 @@ from fjoin_env.formations import (
 from perception.ground import CameraMount
 from perception.groups import DetectedGroup, GroupParams, detect
 from perception.options import OPTIONS, check_options
-from perception.ospace import absorb, ospace_center
+from perception.ospace import SIDE_BY_SIDE_WITHIN_DEG, absorb, ospace_center
 from perception.perceiver import Perceiver, SceneEstimate
 
 if TYPE_CHECKING:
@@ -171,6 +174,7 @@ class PerceptionObservation(gym.Wrapper):
         walker_forget_s: float | None = 2.0,
         settled_blend: float = 0.3,
         target_hold_s: float | None = None,
+        side_by_side_within_deg: float = SIDE_BY_SIDE_WITHIN_DEG,
     ) -> None:
         super().__init__(env)
         check_options(
@@ -184,6 +188,7 @@ class PerceptionObservation(gym.Wrapper):
                 "walker_forget_s": walker_forget_s,
                 "settled_blend": settled_blend,
                 "target_hold_s": target_hold_s,
+                "side_by_side_within_deg": side_by_side_within_deg,
             }
         )
         base = cast("JoinEnv", env.unwrapped)
@@ -208,6 +213,7 @@ class PerceptionObservation(gym.Wrapper):
         self.walker_forget_s = walker_forget_s
         self.settled_blend = settled_blend
         self.target_hold_s = target_hold_s
+        self.side_by_side_within_deg = side_by_side_within_deg
         self.group_params = group_params or GroupParams()
         self.observation_space = O.vector_space(self.max_range)
         self.rng = np.random.default_rng(0)
@@ -478,7 +484,12 @@ class PerceptionObservation(gym.Wrapper):
         others = [[int(m) for m in grp.members] for i, grp in enumerate(found.groups) if i != k]
         others += [[m] for m in confirmed if m not in grouped]
         members = absorb(xy, yaw, [int(m) for m in g.members], others)
-        center = ospace_center(xy[members], yaw[members], np.asarray(g.center, dtype=float))
+        center = ospace_center(
+            xy[members],
+            yaw[members],
+            np.asarray(g.center, dtype=float),
+            self.side_by_side_within_deg,
+        )
         self.members_in_frame = all(self.tracks[m].last_seen >= self.time_s for m in members)
         if self.target_center is not None and np.hypot(*(center - self.target_center)) < 1.0:
             # One frame's centre is noisy (it rests on estimated orientations): smooth it, and

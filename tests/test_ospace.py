@@ -44,6 +44,8 @@ def test_one_member_seen_from_behind_does_not_spoil_the_ring():
         ([[-1.0, 0.0], [0.0, -1.0]], [0.0, math.pi / 2], [0.0, 0.0]),
         # side by side, facing +x: the shared space 0.6 m in front
         ([[0.0, 0.45], [0.0, -0.45]], [-0.2, 0.2], [0.6, 0.0]),
+        # still side by side with facings 55 deg apart, as estimated ones can be
+        ([[0.0, 0.45], [0.0, -0.45]], [-0.48, 0.48], [0.6, 0.0]),
     ],
 )
 def test_pair_centre_follows_the_pair_shape(xy, yaw, expected):
@@ -65,6 +67,36 @@ def test_on_generated_groups_the_centre_is_within_a_few_centimetres():
             errors.append(float(np.hypot(*(got - g.center))))
         # Side by side, the depth of the shared space is unobservable (0.45-0.65 m).
         assert np.median(errors) < (0.1 if kind == "side-by-side" else 0.06), kind
+
+
+def test_the_side_by_side_window_is_a_parameter():
+    # 55 deg apart: side by side by default (65), an L by recognise's 45 (PPO policy files up
+    # to version 6 were trained behind it).
+    xy, yaw, votes = np.array([[0.0, 0.45], [0.0, -0.45]]), np.array([-0.48, 0.48]), np.zeros(2)
+    np.testing.assert_allclose(ospace_center(xy, yaw, votes), [0.6, 0.0], atol=1e-9)
+    got = ospace_center(xy, yaw, votes, side_by_side_within_deg=45.0)
+    np.testing.assert_allclose(got, [0.45, 0.0], atol=1e-9)
+
+
+def test_pairs_with_estimated_facings_keep_their_shape():
+    # Facings as perception estimates them (12 deg off): a side-by-side pair read as an L puts
+    # its centre, and the joining spot with it, short of the shared space, inside the o-space.
+    config = default_config()
+    rng = np.random.default_rng(1)
+    for kind in ("side-by-side", "L-shaped"):
+        short = []
+        for seed in range(200):
+            kind_config = merge_config(config, {"scene": {"formations": [kind]}})
+            scene = build_scene(kind_config, np.random.default_rng(seed))
+            g = scene.target
+            xy = scene.positions[g.members]
+            yaw = scene.body_yaw[g.members] + rng.normal(0.0, math.radians(12.0), 2)
+            got = ospace_center(xy, yaw, g.center + [0.25, 0.0])
+            outward = (g.center - xy.mean(axis=0)) / np.hypot(*(g.center - xy.mean(axis=0)))
+            short.append(float((g.center - got) @ outward))
+        short = np.array(short)
+        assert np.mean(short > 0.15) < 0.04, kind  # 8 % of side-by-side pairs at 45 deg
+        assert np.mean(short < -0.15) < 0.1, kind
 
 
 def test_degenerate_input_keeps_the_votes():

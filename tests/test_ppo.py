@@ -213,7 +213,12 @@ def test_version_3_files_see_the_latest_frames(tmp_path):
 
 
 def test_the_perception_a_policy_was_trained_behind_travels_with_it(tmp_path, policy_file):
-    from controllers.ppo import BEFORE_VERSION_5, BEFORE_VERSION_6, LEGACY_PERCEPTION
+    from controllers.ppo import (
+        BEFORE_VERSION_5,
+        BEFORE_VERSION_6,
+        BEFORE_VERSION_7,
+        LEGACY_PERCEPTION,
+    )
 
     header, _ = policy_file
     assert load_policy(header).perception == {}  # saved without: the wrapper's defaults
@@ -221,9 +226,17 @@ def test_the_perception_a_policy_was_trained_behind_travels_with_it(tmp_path, po
         tmp_path / "q.json", perception={"member_out_of_view_s": None, "forget_s": 2}
     )
     assert load_policy(kept).perception == {"member_out_of_view_s": None, "forget_s": 2.0}
+    # Up to version 6, a pair was side by side within recognise's 45 deg.
+    data = json.loads(kept.read_text())
+    data["version"] = 6
+    kept.write_text(json.dumps(data))
+    assert load_policy(kept).perception == {
+        "member_out_of_view_s": None,
+        "forget_s": 2.0,
+        "side_by_side_within_deg": 45.0,
+    }
     # Up to version 5, estimates froze on the spot and a lost target was lost: settled_blend
     # and target_hold_s did not exist.
-    data = json.loads(kept.read_text())
     data["version"] = 5
     kept.write_text(json.dumps(data))
     assert load_policy(kept).perception == {
@@ -231,6 +244,7 @@ def test_the_perception_a_policy_was_trained_behind_travels_with_it(tmp_path, po
         "forget_s": 2.0,
         "settled_blend": 0.0,
         "target_hold_s": 0.0,
+        "side_by_side_within_deg": 45.0,
     }
     # Up to version 4, walkers were kept like anyone else: walker_forget_s did not exist.
     data["version"] = 4
@@ -241,6 +255,7 @@ def test_the_perception_a_policy_was_trained_behind_travels_with_it(tmp_path, po
         "walker_forget_s": None,
         "settled_blend": 0.0,
         "target_hold_s": 0.0,
+        "side_by_side_within_deg": 45.0,
     }
     # Versions 1 and 2 predate the key: they were trained behind the 30 s rule.
     data = json.loads(header.read_text())
@@ -250,6 +265,7 @@ def test_the_perception_a_policy_was_trained_behind_travels_with_it(tmp_path, po
     assert load_policy(header).perception == {
         **BEFORE_VERSION_5,
         **BEFORE_VERSION_6,
+        **BEFORE_VERSION_7,
         **LEGACY_PERCEPTION,
     }
     data["version"] = 3
@@ -286,13 +302,14 @@ def test_evaluation_runs_a_policy_behind_the_perception_it_was_trained_behind(
 
     # The shipped policy records every option of its day, as the default config trained it
     # then; a file of version 4, it predates walkers being forgotten, estimates settling on
-    # the spot and a lost target being kept.
+    # the spot, a lost target being kept and pairs side by side up to 65 deg.
     shipped = evaluate._EpisodeRunner("ppo", None, None)
     trained_behind = {
         **ppo_train.load_config()["perception"],
         "walker_forget_s": None,
         "settled_blend": 0.0,
         "target_hold_s": 0.0,
+        "side_by_side_within_deg": 45.0,
     }
     assert shipped.perception == resolved_options(trained_behind)
     assert evaluate._EpisodeRunner("scripted", None, None).perception is None

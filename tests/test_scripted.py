@@ -206,3 +206,20 @@ def test_close_in_a_few_centimetres_off_the_spots_ray_is_on_it():
 
     assert radial(0.0) and radial(8.0) and radial(-8.0)
     assert not radial(35.0) and not radial(-35.0)
+
+
+def test_keeps_turning_the_way_it_turns_toward_a_heading_behind_it():
+    # Group 3 m behind, its spot 2 m behind: the way there starts at the point 1 m behind,
+    # 10 deg to the left. Turning right already, it keeps turning right: turning back to the
+    # left whenever the heading crossed behind it, it turned to and fro beside a circle of six
+    # until it gave up the way round (seed 5016).
+    def turn(turning: float) -> float:
+        obs = np.zeros(O.SIZE, dtype=np.float32)
+        obs[0:2], obs[2:4], obs[4:6] = (-2.0, 0.18), (-1.0, 0.0), (-3.0, 0.18)
+        obs[O.SPOT_KNOWN] = 1.0
+        obs[O.VELOCITY.start + 1] = turning
+        action, _ = ScriptedJoinController().predict(obs)
+        assert action[0] == 0.0  # no driving off with the way behind
+        return float(action[1])
+
+    assert turn(-0.6) < 0.0 and turn(0.6) > 0.0 and turn(0.0) > 0.0

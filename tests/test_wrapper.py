@@ -215,6 +215,7 @@ def test_how_long_members_are_kept_out_of_view_is_an_option():
         ({"forget_s": -1.0}, "forget_s must be finite and >= 0"),
         ({"blend": 1.5}, r"blend must be in \[0, 1\]"),
         ({"settled_blend": 2.0}, r"settled_blend must be in \[0, 1\]"),
+        ({"side_by_side_within_deg": 135.0}, "side_by_side_within_deg must be below 135"),
         ({"match_gate": None}, "match_gate must be a number"),
         ({"member_forget_s": "30"}, "member_forget_s must be a number"),
         ({"obstacle_memory_s": float("nan")}, "obstacle_memory_s must be finite"),
