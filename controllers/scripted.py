@@ -139,14 +139,19 @@ class ScriptedJoinController:
             if abs(spot_heading) < ALIGNED:
                 return np.zeros(2, dtype=np.float32)
             return np.array([0.0, self._turn(spot_heading)], dtype=np.float32)
+        direction = self._avoid(obs, target, final or radial)
         # Barely moving away from the spot for a while: a dead end, go round the other way
         # (all the way, until the run-in), or back the first way if the detour is stuck too.
-        memory.steps_stuck = memory.steps_stuck + 1 if abs(v) < 0.05 else 0
+        # Turning round toward a heading behind it is not being stuck (below, it may turn
+        # the long way round, longer than STUCK_STEPS).
+        if abs(v) >= 0.05:
+            memory.steps_stuck = 0
+        elif abs(direction) <= BEHIND:
+            memory.steps_stuck += 1
         if self.detours and memory.steps_stuck > STUCK_STEPS and not radial:
             memory.detour_steps = 0 if memory.detour_steps > 0 else DETOUR_STEPS
             memory.detour_side = -memory.side
             memory.steps_stuck = 0
-        direction = self._avoid(obs, target, final or radial)
         return self._steer(direction, math.hypot(*target), final, obs)
 
     def _search(self, memory: Memory, obs: np.ndarray, v: float, w: float) -> np.ndarray:

@@ -223,3 +223,19 @@ def test_keeps_turning_the_way_it_turns_toward_a_heading_behind_it():
         return float(action[1])
 
     assert turn(-0.6) < 0.0 and turn(0.6) > 0.0 and turn(0.0) > 0.0
+
+
+def test_turning_round_on_the_spot_is_not_being_stuck():
+    # Kept turning the long way round (a push can start it that way), the robot turned on
+    # the spot for longer than STUCK_STEPS; taken for a dead end, the detour that set off put
+    # the heading behind it again, over and over (seed 5102: 36 s).
+    from controllers.scripted import STUCK_STEPS
+
+    obs = np.zeros(O.SIZE, dtype=np.float32)
+    obs[0:2], obs[2:4], obs[4:6] = (-2.0, 0.18), (-1.0, 0.0), (-3.0, 0.18)
+    obs[O.SPOT_KNOWN] = 1.0
+    obs[O.VELOCITY.start + 1] = 0.6  # turning in place
+    controller, state = ScriptedJoinController(), None
+    for _ in range(STUCK_STEPS + 2):
+        _, state = controller.predict(obs, state)
+    assert state[0].steps_stuck == 0 and state[0].detour_steps == 0
