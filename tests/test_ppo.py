@@ -225,38 +225,22 @@ def test_the_perception_a_policy_was_trained_behind_travels_with_it(tmp_path, po
     kept = save_random(
         tmp_path / "q.json", perception={"member_out_of_view_s": None, "forget_s": 2}
     )
-    assert load_policy(kept).perception == {"member_out_of_view_s": None, "forget_s": 2.0}
-    # Up to version 6, a pair was side by side within recognise's 45 deg.
+    saved = {"member_out_of_view_s": None, "forget_s": 2.0}
+    assert load_policy(kept).perception == saved
+    # Each older version adds what perception lacked then, as it was trained: up to version 6
+    # a pair was side by side within recognise's 45 deg; up to 5 estimates froze on the spot
+    # and a lost target was lost; up to 4 walkers were kept like anyone else.
+    lacked = {
+        6: {"side_by_side_within_deg": 45.0},
+        5: {"settled_blend": 0.0, "target_hold_s": 0.0},
+        4: {"walker_forget_s": None},
+    }
     data = json.loads(kept.read_text())
-    data["version"] = 6
-    kept.write_text(json.dumps(data))
-    assert load_policy(kept).perception == {
-        "member_out_of_view_s": None,
-        "forget_s": 2.0,
-        "side_by_side_within_deg": 45.0,
-    }
-    # Up to version 5, estimates froze on the spot and a lost target was lost: settled_blend
-    # and target_hold_s did not exist.
-    data["version"] = 5
-    kept.write_text(json.dumps(data))
-    assert load_policy(kept).perception == {
-        "member_out_of_view_s": None,
-        "forget_s": 2.0,
-        "settled_blend": 0.0,
-        "target_hold_s": 0.0,
-        "side_by_side_within_deg": 45.0,
-    }
-    # Up to version 4, walkers were kept like anyone else: walker_forget_s did not exist.
-    data["version"] = 4
-    kept.write_text(json.dumps(data))
-    assert load_policy(kept).perception == {
-        "member_out_of_view_s": None,
-        "forget_s": 2.0,
-        "walker_forget_s": None,
-        "settled_blend": 0.0,
-        "target_hold_s": 0.0,
-        "side_by_side_within_deg": 45.0,
-    }
+    for version in (6, 5, 4):
+        data["version"] = version
+        kept.write_text(json.dumps(data))
+        saved = {**saved, **lacked[version]}
+        assert load_policy(kept).perception == saved
     # Versions 1 and 2 predate the key: they were trained behind the 30 s rule.
     data = json.loads(header.read_text())
     data["version"] = 2
