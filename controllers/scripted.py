@@ -142,8 +142,8 @@ class ScriptedJoinController:
         direction = self._avoid(obs, target, final or radial)
         # Barely moving away from the spot for a while: a dead end, go round the other way
         # (all the way, until the run-in), or back the first way if the detour is stuck too.
-        # Turning round toward a heading behind it is not being stuck (below, it may turn
-        # the long way round, longer than STUCK_STEPS).
+        # Turning round toward a heading behind it is not being stuck: _steer keeps the way
+        # it turns there, at times the long way round, which takes longer than STUCK_STEPS.
         if abs(v) >= 0.05:
             memory.steps_stuck = 0
         elif abs(direction) <= BEHIND:
