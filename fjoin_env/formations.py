@@ -62,6 +62,7 @@ INTIMATE_SPACE = 0.45  # [m] Hall's intimate distance, measured from a member's 
 PERSONAL_SPACE = 1.2  # [m] Hall's personal distance
 JOIN_GAP_TOLERANCE = math.radians(20.0)  # [rad] gaps this close to the widest also take a spot
 SPOT_MARGIN = 0.05  # [m] kept beyond the intimate space, so standing on the spot violates none
+FACE_TO_FACE_FROM_DEG = 135.0  # [deg] a pair whose facings are this far apart faces each other
 POSITION_JITTER = 0.04  # [m] std of members' placement noise
 BODY_YAW_NOISE = math.radians(6.0)  # [rad] std of members' body orientation noise
 
@@ -357,10 +358,15 @@ def _shape_name(ring: _Ring, body_yaw: np.ndarray) -> str:
     return OTHER
 
 
-def _shape_name_of_pair(body_yaw: np.ndarray) -> str:
+def facings_apart_deg(body_yaw: np.ndarray) -> float:
+    """The angle [deg, 0..180] between a pair's two facing directions ``body_yaw`` (2,) [rad]."""
     yaw = np.asarray(body_yaw, dtype=float)
-    between = abs(math.degrees(wrap_angle(float(yaw[0] - yaw[1]))))
-    if between >= 135.0:
+    return abs(math.degrees(wrap_angle(float(yaw[0] - yaw[1]))))
+
+
+def _shape_name_of_pair(body_yaw: np.ndarray) -> str:
+    between = facings_apart_deg(body_yaw)
+    if between >= FACE_TO_FACE_FROM_DEG:
         return "face-to-face"
     if between <= 45.0:
         return "side-by-side"

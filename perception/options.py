@@ -12,6 +12,8 @@ import numbers
 from collections.abc import Mapping
 from typing import Any
 
+from fjoin_env.formations import FACE_TO_FACE_FROM_DEG
+
 # The keyword arguments of PerceptionObservation that are plain numbers: what a policy file
 # or a PPO config records of the perception it was trained on. None: may be None.
 OPTIONS: dict[str, bool] = {
@@ -60,8 +62,10 @@ def check_options(options: Mapping[str, Any]) -> dict[str, float | None]:
         number = option_number(name, value)
         if name in ("blend", "settled_blend") and number > 1:
             raise ValueError(f"perception option {name} must be in [0, 1], got {value!r}")
-        if name == "side_by_side_within_deg" and number >= 135:
-            # Facings 135 deg or more apart are face to face, whatever this says.
-            raise ValueError(f"perception option {name} must be below 135, got {value!r}")
+        if name == "side_by_side_within_deg" and number >= FACE_TO_FACE_FROM_DEG:
+            # Facings that far apart are face to face, whatever this says.
+            raise ValueError(
+                f"perception option {name} must be below {FACE_TO_FACE_FROM_DEG:g}, got {value!r}"
+            )
         checked[name] = number
     return checked

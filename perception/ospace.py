@@ -9,7 +9,8 @@ depth) say more than their estimated orientations:
 * **Three or more members** stand on the p-space ring round the o-space (Kendon): the centre
   is the centre of the circle through them (algebraic least-squares fit), kept when the
   members face it (all but one: someone seen from behind has the poorest orientation).
-* **Two members** are told apart by the angle between their facings: opposed (135 deg or
+* **Two members** are told apart by the angle between their facings
+  (:func:`fjoin_env.formations.facings_apart_deg`): opposed (``FACE_TO_FACE_FROM_DEG`` or
   more, as :func:`fjoin_env.formations.recognise` says), the centre is between them; at
   right angles (L-shaped), it closes the square: on their bisector, half their distance
   from their midpoint, on the side they face; side by side (facings at most
@@ -26,6 +27,8 @@ import math
 
 import numpy as np
 
+from fjoin_env.formations import FACE_TO_FACE_FROM_DEG, facings_apart_deg
+
 # [m] shared space in front of a side-by-side pair. Pairs keep 0.45-0.65 m, and nothing seen
 # tells which: erring deep puts the joining spot a little too far out (polite), erring
 # shallow puts it inside the o-space (an intrusion), so the estimate sits in the deep half.
@@ -38,7 +41,6 @@ MAX_SHIFT = 0.8  # [m] a pair's centre this far from the votes' is not trusted
 # 45 deg reads many a side-by-side pair as an L, whose centre, half their distance out, puts
 # the spot 0.3-0.4 m inside the o-space, where the opposite mistake puts it 0.1-0.2 m out.
 SIDE_BY_SIDE_WITHIN_DEG = 65.0
-FACE_TO_FACE_FROM = math.radians(135.0)  # [rad] recognise's: facings this far apart oppose
 
 
 def ospace_center(
@@ -63,7 +65,7 @@ def ospace_center(
     if len(xy) == 2:
         # Which of the three pair shapes, and on which side, is all the facings decide; a
         # pair's centre far from the votes means they decided wrong.
-        pair_center = _pair_center(xy, yaw, math.radians(side_by_side_within_deg))
+        pair_center = _pair_center(xy, yaw, side_by_side_within_deg)
         if math.hypot(*(pair_center - votes_center)) > MAX_SHIFT:
             return votes_center
         return pair_center
@@ -73,11 +75,11 @@ def ospace_center(
     return center
 
 
-def _pair_center(xy: np.ndarray, yaw: np.ndarray, side_by_side_within: float) -> np.ndarray:
+def _pair_center(xy: np.ndarray, yaw: np.ndarray, side_by_side_within_deg: float) -> np.ndarray:
     midpoint = xy.mean(axis=0)
     facing = np.array([np.cos(yaw).sum(), np.sin(yaw).sum()])
-    between = abs(math.remainder(float(yaw[0] - yaw[1]), 2.0 * math.pi))
-    if between >= FACE_TO_FACE_FROM:
+    between = facings_apart_deg(yaw)
+    if between >= FACE_TO_FACE_FROM_DEG:
         return midpoint
     # Side by side and L-shaped, the centre lies off the members' line on the side they face;
     # the line itself (from positions) gives that direction better than their facings do.
@@ -86,7 +88,7 @@ def _pair_center(xy: np.ndarray, yaw: np.ndarray, side_by_side_within: float) ->
     normal /= max(1e-9, float(np.hypot(*normal)))
     if normal @ facing < 0.0:
         normal = -normal
-    if between <= side_by_side_within:
+    if between <= side_by_side_within_deg:
         return midpoint + SIDE_BY_SIDE_DEPTH * normal
     # L-shaped: the members and the centre make a right isosceles triangle.
     return midpoint + 0.5 * float(np.hypot(*line)) * normal
