@@ -127,7 +127,11 @@ ABSORB_REACH = 2.0
 
 
 def absorb(
-    xy: np.ndarray, yaw: np.ndarray, members: list[int], others: list[list[int]]
+    xy: np.ndarray,
+    yaw: np.ndarray,
+    members: list[int],
+    others: list[list[int]],
+    side_by_side_within_deg: float = SIDE_BY_SIDE_WITHIN_DEG,
 ) -> list[int]:
     """``members`` grown by those ``others`` (groups or single people, lists of indices into
     ``xy``) that stand on one ring with them and face its centre.
@@ -135,7 +139,8 @@ def absorb(
     The vote detector splits a wide circle seen from one side (the far members' votes miss
     the near ones'); a ring fit over the union, with everyone facing its centre, joins the
     pieces again. Someone near the group facing away never joins, nor anyone farther than
-    ``ABSORB_REACH`` from every member.
+    ``ABSORB_REACH`` from every member. A pair is grown only by people who also face the
+    pair's own o-space centre (``side_by_side_within_deg`` as in :func:`ospace_center`).
     """
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
     yaw = np.asarray(yaw, dtype=float).reshape(-1)
@@ -147,6 +152,8 @@ def absorb(
             continue
         gaps = np.hypot(*(xy[joining][:, None, :] - xy[grown][None, :, :]).transpose(2, 0, 1))
         if float(gaps.min()) > ABSORB_REACH:
+            continue
+        if len(grown) == 2 and not _faces_pair(xy, yaw, grown, joining, side_by_side_within_deg):
             continue
         center = _ring_center(xy[union])
         if center is None:
@@ -160,3 +167,20 @@ def absorb(
         if np.all(off <= ABSORB_FACING):
             grown = union
     return grown
+
+
+def _faces_pair(
+    xy: np.ndarray,
+    yaw: np.ndarray,
+    pair: list[int],
+    joining: list[int],
+    side_by_side_within_deg: float,
+) -> bool:
+    # Any three people lie on a circle, and the one through a pair and someone standing
+    # 0.7-1.3 m off their ring, turned 60 deg or more from their o-space, is often faced by
+    # all three within ABSORB_FACING (seeds 5181, 30031, 30035: the robot joined the wrong
+    # triangle). The pair's own centre, from their facings, tells the two apart.
+    center = _pair_center(xy[pair], yaw[pair], side_by_side_within_deg)
+    rel = center - xy[joining]
+    off = np.abs(np.angle(np.exp(1j * (np.arctan2(rel[:, 1], rel[:, 0]) - yaw[joining]))))
+    return bool(np.all(off <= ABSORB_FACING))

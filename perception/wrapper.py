@@ -483,7 +483,7 @@ class PerceptionObservation(gym.Wrapper):
         grouped = {int(m) for grp in found.groups for m in grp.members}
         others = [[int(m) for m in grp.members] for i, grp in enumerate(found.groups) if i != k]
         others += [[m] for m in confirmed if m not in grouped]
-        members = absorb(xy, yaw, [int(m) for m in g.members], others)
+        members = absorb(xy, yaw, [int(m) for m in g.members], others, self.side_by_side_within_deg)
         center = ospace_center(
             xy[members],
             yaw[members],

@@ -131,3 +131,21 @@ def test_absorb_leaves_someone_facing_a_pair_from_across_the_room():
     ang = np.radians([120.0, 200.0, 280.0])
     ring = 0.8 * np.stack([np.cos(ang), np.sin(ang)], 1)
     assert absorb(ring, facing(ring, np.zeros(2)), [0, 1], [[2]]) == [0, 1, 2]
+
+
+def test_absorb_leaves_an_outlier_beside_a_pair_who_faces_the_three_person_ring():
+    # Seed 30035: an L-shaped pair and a near-group outlier 0.8 m off their ring, turned 60
+    # deg from their o-space. The circle through all three is faced by each within 45 deg,
+    # and the robot joined that triangle 1.5 m from the pair's spot.
+    xy = np.array([[5.48, 5.57], [4.67, 4.68], [5.06, 2.99]])
+    yaw = np.radians([-83.0, 18.0, 15.0])
+    assert absorb(xy, yaw, [0, 1], [[2]]) == [0, 1]
+    # The pair's centre depends on the side-by-side window: facings 101 deg apart are an L
+    # under the default window, side by side under a window wider than that.
+    assert absorb(xy, yaw, [0, 1], [[2]], side_by_side_within_deg=120.0) == [0, 1]
+    # A third member on the pair's ring facing their centre still joins (a split triangle).
+    center = np.array([5.5, 4.65])
+    third = center + 0.87 * np.array([math.cos(-1.2), math.sin(-1.2)])
+    ring = np.vstack([xy[:2], third])
+    yaw_ring = np.concatenate([yaw[:2], facing(third[None, :], center)])
+    assert absorb(ring, yaw_ring, [0, 1], [[2]]) == [0, 1, 2]
