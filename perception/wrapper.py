@@ -101,6 +101,7 @@ SPOT_LOCK_DISTANCE = 2.0  # [m] closer than this, new estimates move the spot ev
 SPOT_JUMP = 0.5  # [m] a new estimate this far from the spot is a different place
 SPOT_CONFIRM = 5  # frames in a row a different place must be seen before the spot moves
 SPOT_INSIST = 90  # frames in a row after which it moves even away from a spot seen free
+SPOT_INSIDE_MARGIN = 0.3  # [m] a spot this far inside the group's ring is in its o-space
 # [m/s] a track faster than this is walking, not in a conversation: walkers go 0.5-1.1 m/s,
 # members who step aside for the robot at most 0.2 m/s for under a second
 WALKING_SPEED = 0.3
@@ -568,12 +569,17 @@ class PerceptionObservation(gym.Wrapper):
         return max(near, self.settled_blend) if self.members_in_frame else near
 
     def _smoothed_spot(
-        self, spots: np.ndarray, center: np.ndarray, robot_xy: tuple[float, float]
+        self,
+        spots: np.ndarray,
+        center: np.ndarray,
+        robot_xy: tuple[float, float],
+        ring: float,
     ) -> np.ndarray:
         """The spot to report: the estimate nearest the one chosen before, blended into it.
 
         Close to the spot the camera sees little of the group, so the closer the robot is,
-        the less a new estimate moves the spot it is heading for.
+        the less a new estimate moves the spot it is heading for. ``ring`` is the members'
+        mean distance from ``center`` [m].
         """
         if self.spot is None:
             d = np.hypot(spots[:, 0] - robot_xy[0], spots[:, 1] - robot_xy[1])
@@ -588,7 +594,8 @@ class PerceptionObservation(gym.Wrapper):
             # from a spot the camera saw free to one it never looked at (a gap seen from the
             # far side of a circle is often a member hidden behind the others) unless the new
             # place persists for SPOT_INSIST frames (a gap behind the group, which the camera
-            # cannot look at from the spot it stands on).
+            # cannot look at from the spot it stands on), nor from a spot inside the group's
+            # ring as it is estimated now.
             same = self.candidate is not None and np.hypot(*(new - self.candidate)) < SPOT_JUMP
             self.candidate_frames = self.candidate_frames + 1 if same else 1
             self.candidate = new.copy()
@@ -596,6 +603,7 @@ class PerceptionObservation(gym.Wrapper):
                 self._seen_free(self.spot)
                 and not self._seen_taken(self.spot)
                 and not self._seen_free(new)
+                and not self._inside_ring(center, ring)
             )
             if self.candidate_frames < SPOT_CONFIRM or (
                 stay and self.candidate_frames < SPOT_INSIST
@@ -608,6 +616,21 @@ class PerceptionObservation(gym.Wrapper):
         self.spot = (1 - weight) * self.spot + weight * new
         heading = math.atan2(center[1] - self.spot[1], center[0] - self.spot[0])
         return np.array([self.spot[0], self.spot[1], heading])
+
+    def _inside_ring(self, center: np.ndarray, ring: float) -> bool:
+        """Whether the spot chosen before lies inside the o-space as the group is estimated
+        now: more than ``SPOT_INSIDE_MARGIN`` nearer ``center`` than the members' mean
+        distance from it, ``ring`` (not the candidates' own: a candidate pushed clear of
+        someone lies further out).
+
+        A spot is seen free where nobody stands, and nobody stands in an o-space: the first
+        view of a circle of six found two of its members, their spot fell 0.4 m from the
+        circle's centre, and the robot drove into the circle for 9 s while the whole circle's
+        spot waited to be seen (seed 3124).
+        """
+        assert self.spot is not None
+        held = float(np.hypot(*(self.spot - center[:2])))
+        return held < ring - SPOT_INSIDE_MARGIN
 
     def _look_at_spots(
         self, spots: np.ndarray, frame: Any, pose: tuple[float, float, float]
@@ -672,7 +695,8 @@ class PerceptionObservation(gym.Wrapper):
             spots = self._clear_of_everyone(spots, center)
             if frame is not None:
                 spots = self._look_at_spots(spots, frame, pose)
-            spot = self._smoothed_spot(spots, center, (x, y))
+            radius = ring_radius(group["xy"], center)
+            spot = self._smoothed_spot(spots, center, (x, y), radius)
             formation = recognise(group["xy"], group["yaw"], center)
             widest = math.atan2(spots[0, 1] - center[1], spots[0, 0] - center[0])
             kind = formation if formation != "other" else "circle"
@@ -681,7 +705,7 @@ class PerceptionObservation(gym.Wrapper):
                 spot=local(spot[0], spot[1]),
                 spot_heading=math.remainder(float(spot[2]) - yaw, 2 * math.pi),
                 center=local(center[0], center[1]),
-                radius=ring_radius(group["xy"], center),
+                radius=radius,
                 formation=formation,
                 view_bin=viewing_bin(kind, angle),
                 view_angle=angle,

@@ -108,15 +108,30 @@ def test_a_far_new_spot_must_persist_to_replace_one_seen_free():
     env.spot, env.seen_free = here[0, :2].copy(), [here[0, :2].copy()]
     # A spot far away that the camera never looked at changes nothing ...
     for frame in range(1, SPOT_INSIST):
-        spot = env._smoothed_spot(there, center, (5.0, 5.0))
+        spot = env._smoothed_spot(there, center, (5.0, 5.0), 1.0)
         assert np.allclose(spot[:2], here[0, :2]), frame
     # ... until it has been seen in SPOT_INSIST frames in a row (a gap behind the group).
-    spot = env._smoothed_spot(there, center, (5.0, 5.0))
+    spot = env._smoothed_spot(there, center, (5.0, 5.0), 1.0)
     assert np.allclose(spot[:2], there[0, :2])
     # Without the spot seen free, SPOT_CONFIRM frames are enough.
     env.spot, env.seen_free, env.candidate = here[0, :2].copy(), [], None
-    moved = [env._smoothed_spot(there, center, (5.0, 5.0))[0] for _ in range(SPOT_CONFIRM)]
+    moved = [env._smoothed_spot(there, center, (5.0, 5.0), 1.0)[0] for _ in range(SPOT_CONFIRM)]
     assert moved[-2] == 1.0 and moved[-1] == -1.0
+
+
+def test_a_spot_seen_free_inside_the_group_ring_gives_way_at_once():
+    # Seed 3124: a circle's first view showed two of its members, their spot fell 0.4 m from
+    # the circle's centre (seen free: nobody stands in an o-space), and the robot drove into
+    # the circle for 9 s while the whole circle's spot waited SPOT_INSIST frames.
+    from perception.wrapper import SPOT_CONFIRM
+
+    env = make()
+    env.reset(seed=0)
+    center = np.array([0.0, 0.0])
+    inside, ring = np.array([0.4, 0.0]), np.array([[0.0, 1.2, -np.pi / 2]])
+    env.spot, env.seen_free = inside.copy(), [inside.copy()]
+    moved = [env._smoothed_spot(ring, center, (5.0, 5.0), 1.2)[1] for _ in range(SPOT_CONFIRM)]
+    assert moved[-2] == 0.0 and moved[-1] == 1.2
 
 
 def test_a_track_reads_its_speed_over_a_window_not_a_frame():
