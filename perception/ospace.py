@@ -107,13 +107,17 @@ def _ring_center(xy: np.ndarray) -> np.ndarray | None:
     return np.array([a, b])
 
 
-def _faced(xy: np.ndarray, yaw: np.ndarray, center: np.ndarray) -> bool:
+def _facing_off(xy: np.ndarray, yaw: np.ndarray, center: np.ndarray) -> np.ndarray:
+    """How far [rad, 0..pi] each person at ``xy`` facing ``yaw`` is turned from ``center``."""
     rel = center - xy
-    toward = np.arctan2(rel[:, 1], rel[:, 0])
-    off = np.abs(np.angle(np.exp(1j * (toward - yaw))))
+    return np.abs(np.angle(np.exp(1j * (np.arctan2(rel[:, 1], rel[:, 0]) - yaw))))
+
+
+def _faced(xy: np.ndarray, yaw: np.ndarray, center: np.ndarray) -> bool:
+    off = _facing_off(xy, yaw, center)
     # Someone standing on the centre faces nowhere in particular: ignore them. One member of
     # a larger group may be seen from behind, where orientation estimates are poorest.
-    near = np.hypot(rel[:, 0], rel[:, 1]) < 0.2
+    near = np.hypot(*(center - xy).T) < 0.2
     facing = int(np.count_nonzero((off <= FACING_LIMIT) | near))
     return facing >= len(xy) - 1
 
@@ -162,9 +166,7 @@ def absorb(
         dist = np.hypot(rel[:, 0], rel[:, 1])
         if float(np.sqrt(np.mean((dist - dist.mean()) ** 2))) > RING_FIT_RMS:
             continue
-        toward = np.arctan2(-rel[:, 1], -rel[:, 0])
-        off = np.abs(np.angle(np.exp(1j * (toward - yaw[union]))))
-        if np.all(off <= ABSORB_FACING):
+        if np.all(_facing_off(xy[union], yaw[union], center) <= ABSORB_FACING):
             grown = union
     return grown
 
@@ -181,6 +183,4 @@ def _faces_pair(
     # all three within ABSORB_FACING (seeds 5181, 30031, 30035: the robot joined the wrong
     # triangle). The pair's own centre, from their facings, tells the two apart.
     center = _pair_center(xy[pair], yaw[pair], side_by_side_within_deg)
-    rel = center - xy[joining]
-    off = np.abs(np.angle(np.exp(1j * (np.arctan2(rel[:, 1], rel[:, 0]) - yaw[joining]))))
-    return bool(np.all(off <= ABSORB_FACING))
+    return bool(np.all(_facing_off(xy[joining], yaw[joining], center) <= ABSORB_FACING))
