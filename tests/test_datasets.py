@@ -126,6 +126,41 @@ def test_train_perception_end_to_end_with_tiny_counts(tmp_path: Path, capsys) ->
     assert (tmp_path / "out" / "report.json").exists()
 
 
+def test_a_training_plant_hides_part_of_a_member_and_all_of_nobody() -> None:
+    # Each frame's occluder rendered and left out: behind a plant, every member keeps a good
+    # part of their silhouette, and the plant hides some of someone (partial occlusion, as the
+    # training sets promise; before, a plant near the camera could hide a member whole).
+    import dataclasses
+
+    from fjoin_env.camera import EgoCamera
+    from fjoin_env.config import default_config
+
+    camera = EgoCamera(default_config()["camera"])
+    pool = D.subjects(D.TRAIN_SETTINGS)
+
+    def silhouettes(scene: object, pose: np.ndarray, members: np.ndarray) -> np.ndarray:
+        frame = camera.render(scene, pose, 0.0, np.random.default_rng(0))
+        instance = {int(p): k + 1 for k, p in enumerate(frame.person_ids)}
+        return np.array([(frame.instances == instance.get(int(m), -1)).sum() for m in members])
+
+    kept, plants, hid_some = [], 0, 0
+    for index in range(300):
+        builder = D._Builder("formation", index, 5, pool)
+        scene, pose, info = builder.build()
+        if not info["occluder"] or builder.obstacles[0].kind != "plant":
+            continue  # the occluder is placed before the background clutter
+        plant = builder.obstacles[0]
+        bare = dataclasses.replace(scene, obstacles=[o for o in scene.obstacles if o is not plant])
+        members = scene.groups[0].members
+        behind, free = silhouettes(scene, pose, members), silhouettes(bare, pose, members)
+        kept.extend((behind[free > 0] / free[free > 0]).tolist())
+        plants += 1
+        hid_some += bool((behind < 0.95 * free).any())
+    assert plants >= 30
+    assert hid_some >= 0.5 * plants
+    assert min(kept) >= 0.15  # with a member in front, the plant may take the side left
+
+
 def test_occluders_are_partial_in_training_and_may_be_full_when_shifted() -> None:
     assert not D.TRAIN_SETTINGS.full_occlusion and D.SHIFTED_SETTINGS.full_occlusion
     assert D.SHIFTED_SETTINGS.occluder_probability > D.TRAIN_SETTINGS.occluder_probability

@@ -12,8 +12,10 @@ Kinds of dataset (:data:`KINDS`)
                which each frame's members are drawn; lighting from the camera's exposure
                variation; cluttered backgrounds (tables and plants behind the group, room
                walls); partial occlusion (with probability ``occluder_probability`` a table or
-               plant between the camera and a member: a table hides the legs, a plant
-               beside the line of sight one side of the body). Default 14,112 frames (504 per
+               plant between the camera and a member: a table, lower than the camera,
+               hides the legs; a plant has its edge 0.03-0.15 m beside the member's centre
+               line as the camera sees it, and crosses nobody's line of sight, so it hides
+               one side of the body and never a whole person). Default 14,112 frames (504 per
                cell; three times the paper's 4,692, the issue's minimum: the classifiers keep
                gaining from more). Split 80/20 stratified by (formation, angle bin), seed fixed.
 ``group``      the paper's EGO-GROUP subset: a paper formation seen from anywhere on the circle
@@ -115,6 +117,9 @@ HEADING_NOISE = math.radians(3.0)  # [rad] std of the camera's heading around th
 ANGLE_JITTER = 5.0  # [deg] std of the viewing angle around the cell's nominal angle
 MAX_HEAD_OFFSET = math.radians(45.0)  # [rad] people look at the speaker, up to this
 MAX_TRIES = 200  # rejection sampling budget per object
+# [m] where a plant that hides part of a member (training sets) has its edge, seen at the member's
+# distance: this far beside their centre line, so one side of the body (about 0.2 m wide) is hidden.
+PLANT_EDGE_BESIDE_CENTRE = (0.03, 0.15)
 
 
 @dataclass(frozen=True)
@@ -334,19 +339,40 @@ class _Builder:
             ray = target - robot_pose[:2]
             across = np.array([-ray[1], ray[0]]) / max(float(np.hypot(*ray)), 1e-6)
             table = bool(rng.random() < 0.6)
-            if table or self.settings.full_occlusion:
-                offset = float(rng.normal(0.0, 0.15))
+            o = self._obstacle(robot_pose[:2] + t * ray, table=table)
+            partial_plant = not (table or self.settings.full_occlusion)
+            if partial_plant:
+                # The plant's edge, seen at the target's distance, falls beside the target's
+                # centre line: it hides that side of the body and leaves the other in view.
+                edge = float(rng.uniform(*PLANT_EDGE_BESIDE_CENTRE))
+                offset = (o.radius + t * edge) * float(rng.choice([-1.0, 1.0]))
             else:
-                offset = float(rng.uniform(0.25, 0.45)) * float(rng.choice([-1.0, 1.0]))
+                offset = float(rng.normal(0.0, 0.15))
             xy = robot_pose[:2] + t * ray + offset * across
-            o = self._obstacle(xy, table=table)
+            o = dataclasses.replace(o, center=(float(xy[0]), float(xy[1])))
             if np.hypot(*(xy - robot_pose[:2])) < o.radius + 0.6:
                 continue
             if not self._clear(xy, o.radius + 0.3):
                 continue
+            if partial_plant and self._crosses_a_line_of_sight(o, robot_pose, members):
+                continue
             self.obstacles.append(o)
             return True
         return False  # a crowded view: no room for an occluder (recorded in the labels)
+
+    def _crosses_a_line_of_sight(
+        self, plant: Obstacle, robot_pose: np.ndarray, members: list[int]
+    ) -> bool:
+        # A plant across the line from the camera to a member's centre hides all of them when
+        # it is taller than the camera, which only the shifted set allows.
+        camera = robot_pose[:2]
+        centre = np.asarray(plant.center)
+        for m in members:
+            ray = self.positions[m] - camera
+            along = float(np.clip(np.dot(centre - camera, ray) / np.dot(ray, ray), 0.0, 1.0))
+            if np.hypot(*(camera + along * ray - centre)) < plant.radius:
+                return True
+        return False
 
     def _place_background(self, centre: np.ndarray, robot_pose: np.ndarray) -> None:
         # Tables and plants behind the group, seen around and between the people.

@@ -108,7 +108,8 @@ CRF_GRID: dict[str, list[Any]] = {
 # "geometric_ring" (perception.features) adds the ring cues (hidden members, open side) to
 # "geometric_view". It is not searched: chosen by CV on the training split (formation 0.9666
 # -> 0.9702, angle 0.9528 -> 0.9562, joint 0.9284 -> 0.9330), it moved the held-out figures
-# little (formation 0.9643 -> 0.9650, angle 0.9436 -> 0.9429, joint 0.9238 -> 0.9320) and
+# little (formation 0.9643 -> 0.9650, angle 0.9436 -> 0.9429, joint 0.9238 -> 0.9320; all
+# measured on the datasets from before plants were kept off the members' lines of sight) and
 # cost 21 us per classified group (its cues and 16 more SVM features), which the Perceiver's
 # 1 ms budget cannot spare. Pass it to PoseFeatures to use it.
 ENCODINGS = ("paper", "geometric_view")
