@@ -1118,6 +1118,33 @@ def single_pose_encoding_and_boxes(keypoints: np.ndarray) -> tuple[np.ndarray, n
     return np.concatenate([xy.reshape(n, -1), onehot.reshape(n, -1), desc], axis=1), box
 
 
+def mirror_pose_encoding(Z: np.ndarray) -> np.ndarray:
+    """:func:`single_pose_encoding` rows ``(n, 17 * 6 + 8)`` of the poses as a horizontally
+    flipped image shows them (:func:`mirror_keypoints`), from the rows themselves: each
+    keypoint trades places with its twin, box-relative x changes sign (the box flips about
+    its own centre), and of the descriptors the nose's sideways offset and the ear and eye
+    balances change sign; the shoulder and hip widths (left minus right) keep theirs."""
+    return np.asarray(Z, dtype=np.float64)[:, _MIRROR_COLUMNS] * _MIRROR_SIGNS
+
+
+def _pose_encoding_mirror() -> tuple[np.ndarray, np.ndarray]:
+    # mirror_pose_encoding as one column permutation and one sign per column.
+    xy = (2 * _MIRROR[:, None] + np.arange(2)).ravel()
+    labels = 2 * N_KEYPOINTS + (4 * _MIRROR[:, None] + np.arange(4)).ravel()
+    descriptors = 6 * N_KEYPOINTS + np.arange(N_DESCRIPTORS)
+    signs = np.concatenate(
+        [
+            np.tile([-1.0, 1.0], N_KEYPOINTS),
+            np.ones(4 * N_KEYPOINTS),
+            [1.0, 1.0, -1.0, 1.0, -1.0, -1.0, 1.0, 1.0],
+        ]
+    )
+    return np.concatenate([xy, labels, descriptors]), signs
+
+
+_MIRROR_COLUMNS, _MIRROR_SIGNS = _pose_encoding_mirror()
+
+
 class OrientationRegressor(RegressorMixin, BaseEstimator):
     """Which way a person faces, from their pose alone: a small MLP on :func:`single_pose_encoding`.
 
@@ -1125,14 +1152,21 @@ class OrientationRegressor(RegressorMixin, BaseEstimator):
     their left, i.e. toward the image's right) as ``(cos, sin)``, because that is what a pose's
     appearance depends on; :meth:`predict_yaw` turns it into a yaw in the robot frame given
     the person's bearing. Train it on simulated poses with known yaw (:func:`view_relative_yaw`).
+
+    ``mirror``: a pose flipped left to right is a person turned the other way (``-theta``), as
+    likely as the original. Fitting also on every pose's twin doubles the data, and
+    predicting averages the pose's ``(cos, sin)`` with its twin's turned back: on the held-out
+    formation poses the median error fell from 4.5 to 3.9 deg, the 90th percentile from 15.5
+    to 13.5 deg (``fjoin train perception``'s report, ``orientation``).
     """
 
     def __init__(self, hidden: tuple[int, ...] = (64, 32), alpha: float = 1e-3, max_iter: int = 400,
-                 random_state: int = 0) -> None:  # fmt: skip
+                 random_state: int = 0, mirror: bool = True) -> None:  # fmt: skip
         self.hidden = hidden
         self.alpha = alpha
         self.max_iter = max_iter
         self.random_state = random_state
+        self.mirror = mirror
 
     def fit(self, X: np.ndarray, y: np.ndarray) -> OrientationRegressor:
         """``X`` poses ``(n, 17, 3)``, ``y`` view-relative yaw [rad] ``(n,)``."""
@@ -1143,10 +1177,16 @@ class OrientationRegressor(RegressorMixin, BaseEstimator):
             raise ValueError(f"{len(Z)} poses but {len(theta)} yaws")
         if not np.isfinite(theta).all():
             raise ValueError("OrientationRegressor.fit: yaws must be finite")
+        if self.mirror:
+            Z, theta = np.concatenate([Z, mirror_pose_encoding(Z)]), np.concatenate([theta, -theta])
         self.scaler_, self.mlp_ = fit_scaled_mlp(
             self, Z, np.column_stack([np.cos(theta), np.sin(theta)])
         )
         return self
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        state.setdefault("mirror", False)  # model files from before mirrored fitting
+        super().__setstate__(state)
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """View-relative yaw [rad] of each pose."""
@@ -1160,7 +1200,12 @@ class OrientationRegressor(RegressorMixin, BaseEstimator):
         _fitted(self, "mlp_")
         if len(Z) == 0:
             return np.zeros(0)
-        z = _mlp_forward(self.scaler_, self.mlp_, np.asarray(Z, dtype=np.float64))
+        Z = np.asarray(Z, dtype=np.float64)
+        z = _mlp_forward(self.scaler_, self.mlp_, Z)
+        if self.mirror:
+            twin = _mlp_forward(self.scaler_, self.mlp_, mirror_pose_encoding(Z))
+            z[:, 0] += twin[:, 0]
+            z[:, 1] -= twin[:, 1]  # the twin's yaw turned back: -theta
         return np.arctan2(z[:, 1], z[:, 0])
 
     def predict_yaw(self, X: np.ndarray, ground_xy: np.ndarray) -> np.ndarray:

@@ -194,14 +194,32 @@ def test_orientation_regressor_learns_view_relative_yaw(orientation) -> None:
     err = np.degrees(np.abs(np.angle(np.exp(1j * (robot - yaw)))))
     assert np.median(err) < 20.0
     assert orientation.predict(np.zeros((0, 17, 3))).shape == (0,)
-    # the direct forward pass is scikit-learn's own prediction
+    # the direct forward pass is scikit-learn's own prediction, averaged with the twin's
     reg = orientation.estimator
-    from perception.features import single_pose_encoding
+    from perception.features import mirror_pose_encoding, single_pose_encoding
 
-    cs = reg.mlp_.predict(reg.scaler_.transform(single_pose_encoding(poses)))
+    Z = single_pose_encoding(poses)
+    cs = reg.mlp_.predict(reg.scaler_.transform(Z))
+    twin = reg.mlp_.predict(reg.scaler_.transform(mirror_pose_encoding(Z)))
     np.testing.assert_allclose(
-        orientation.predict(poses), np.arctan2(cs[:, 1], cs[:, 0]), atol=1e-9
+        orientation.predict(poses),
+        np.arctan2(cs[:, 1] - twin[:, 1], cs[:, 0] + twin[:, 0]),
+        atol=1e-9,
     )
+
+
+def test_a_mirrored_pose_is_encoded_and_turned_as_its_twin(orientation) -> None:
+    from _poses import oriented_poses
+
+    from perception.features import mirror_keypoints, mirror_pose_encoding, single_pose_encoding
+
+    poses, _, _ = oriented_poses(60, np.random.default_rng(11))
+    twins = np.stack([mirror_keypoints(k[None], (640, 480))[0] for k in poses])
+    np.testing.assert_allclose(
+        mirror_pose_encoding(single_pose_encoding(poses)), single_pose_encoding(twins), atol=1e-12
+    )
+    turned = orientation.predict(twins) + orientation.predict(poses)
+    np.testing.assert_allclose(np.angle(np.exp(1j * turned)), 0.0, atol=1e-9)
 
 
 def test_geometric_encoding(orientation) -> None:
