@@ -1252,12 +1252,20 @@ def fit_scaled_mlp(estimator: Any, Z: np.ndarray, targets: np.ndarray) -> tuple[
 def compact_mlp(mlp: Any) -> Any:
     """Drop what a fitted ``MLPRegressor`` keeps only to train on (Adam's moments, the early
     stopping's copy of the best weights): four fifths of its size in a model file, nothing
-    that predictions read. Returns ``mlp``, changed in place."""
+    that predictions read; and keep its weights at float32 precision (still float64 arrays,
+    so the forward pass converts nothing): every model file that holds a copy of the network
+    then compresses its weights to about half. Returns ``mlp``, changed in place."""
     mlp._optimizer = None
     for name in ("_best_coefs", "_best_intercepts"):
         if hasattr(mlp, name):
             delattr(mlp, name)
+    mlp.coefs_ = [_float32_precision(w) for w in mlp.coefs_]
+    mlp.intercepts_ = [_float32_precision(b) for b in mlp.intercepts_]
     return mlp
+
+
+def _float32_precision(a: np.ndarray) -> np.ndarray:
+    return np.asarray(a, dtype=np.float32).astype(np.float64)
 
 
 def _mlp_forward(scaler: Any, mlp: Any, Z: np.ndarray) -> np.ndarray:

@@ -192,8 +192,9 @@ def test_rounded_support_vectors_are_float32_values(views) -> None:
 @pytest.mark.parametrize("name", ["formation", "angle"])
 def test_one_sample_float32_pass_gives_the_float64_class(name) -> None:
     # The shipped models (float32 support vectors): samples along lines between support
-    # vectors of different classes cross the decision boundaries, so both the certain
-    # float32 pass and its float64 fallback are exercised; the class is the float64 vote's.
+    # vectors, and points on those lines bisected to where the float64 class changes, so both
+    # the certain float32 pass and its float64 fallback are exercised; the class is the
+    # float64 vote's.
     from perception.perceiver import default_models_dir, load_models
 
     clf = load_models(default_models_dir())[name]
@@ -203,9 +204,24 @@ def test_one_sample_float32_pass_gives_the_float64_class(name) -> None:
     rng = np.random.default_rng(3)
     a, b = rng.integers(0, len(sv), (2, 300))
     t = rng.uniform(0.0, 1.0, (300, 1))
-    Z = np.vstack([(1.0 - t) * sv[a] + t * sv[b], sv[a[:50]]])
+
+    def vote(z: np.ndarray) -> int:
+        return int(compiled._vote(compiled._decision(z[None]))[0])
+
+    on_boundaries = []
+    for i, j in zip(a[:100], b[:100], strict=True):
+        lo, hi, first = 0.0, 1.0, vote(sv[i])
+        if vote(sv[j]) == first:
+            continue
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if vote((1.0 - mid) * sv[i] + mid * sv[j]) == first else (lo, mid)
+        on_boundaries.append((1.0 - lo) * sv[i] + lo * sv[j])
+    Z = np.vstack([(1.0 - t) * sv[a] + t * sv[b], sv[a[:50]], *on_boundaries])
     X = Z * compiled.scale + compiled.mean
-    reference = compiled._vote(compiled._decision((X - compiled.mean) / compiled.scale))
+    # One sample at a time on both sides: on a boundary a batch's float64 sums may round the
+    # other way than one sample's.
+    reference = np.array([vote((x - compiled.mean) / compiled.scale) for x in X])
     one_by_one = np.array([compiled.predict_index(x[None])[0] for x in X])
     np.testing.assert_array_equal(one_by_one, reference)
     certain = [compiled._certain_index((x - compiled.mean) / compiled.scale) for x in X]

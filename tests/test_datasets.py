@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -44,6 +45,18 @@ def test_group_set_has_outliers_in_view() -> None:
     assert (a["in_group"] == 0).sum() >= 15  # outliers are seen, not just placed
     assert a["hard_outlier"].any()
     assert np.all(a["n_outliers"] >= 1)
+
+
+def test_pose_set_is_all_training_people_of_its_own_stream() -> None:
+    a = D.generate("pose", 20, seed=0, workers=1, progress=False)
+    assert np.all(a["split"] == 0)  # the yaw network's alone: nothing in it is a test frame
+    assert np.all(a["n_outliers"] >= 1) and (a["in_group"] == 0).sum() >= 15
+    settings = json.loads(str(a["meta_json"]))["settings"]
+    assert settings == json.loads(json.dumps(dataclasses.asdict(D.TRAIN_SETTINGS)))
+    # Its own seed stream: not the group set's frames under another name.
+    group = D.generate("group", 20, seed=0, workers=1, progress=False)
+    assert not np.array_equal(a["distance_m"], group["distance_m"])
+    assert D.frame_counts(470)["pose"] == 666  # scales with the others
 
 
 def test_shifted_set_differs_where_documented() -> None:

@@ -194,6 +194,8 @@ def test_orientation_regressor_learns_view_relative_yaw(orientation) -> None:
     err = np.degrees(np.abs(np.angle(np.exp(1j * (robot - yaw)))))
     assert np.median(err) < 20.0
     assert orientation.predict(np.zeros((0, 17, 3))).shape == (0,)
+    weights = orientation.estimator.mlp_.coefs_ + orientation.estimator.mlp_.intercepts_
+    assert all(w.dtype == np.float64 and np.array_equal(w, w.astype(np.float32)) for w in weights)
     # the direct forward pass is scikit-learn's own prediction, averaged with the twin's
     reg = orientation.estimator
     from perception.features import mirror_pose_encoding, single_pose_encoding
@@ -416,7 +418,8 @@ def test_ring_encoding_extends_the_view_encoding(orientation) -> None:
     # the angle classifier's input: the formation one-hot last
     angle = PoseFeatures(encoding="geometric_ring", orientation=orientation, formation_feature=True)
     rows = angle.fit(groups[:1]).transform(with_formations(groups[:2], ["L-shaped", "triangle"]))
-    np.testing.assert_array_equal(rows[:, :-4], b[:2])
+    # to the last bit or two: a group's row can round differently in a batch of other size
+    np.testing.assert_allclose(rows[:, :-4], b[:2], rtol=0.0, atol=1e-12)
 
 
 def test_ground_regressor_learns_positions(orientation) -> None:

@@ -178,6 +178,17 @@ def test_shipped_model_names() -> None:
         default_model_path("nope")
 
 
+def test_shipped_models_stay_under_5_mb_in_all() -> None:
+    # The budget for models that ship in the package; every classifier's file holds
+    # its own copy of the orientation network, so a wider network costs five times over.
+    from perception.model_io import SHIPPED_MODELS, default_model_path
+
+    paths = [default_model_path(name) for name in SHIPPED_MODELS]
+    if not all(p.exists() for p in paths):
+        pytest.skip("models not trained yet (fjoin train perception)")
+    assert sum(p.stat().st_size for p in paths) < 5_000_000
+
+
 @pytest.mark.parametrize("name", ["orientation", "crf", "formation", "angle", "joint"])
 def test_shipped_models_load_and_predict(name: str) -> None:
     from perception.model_io import default_model_path, load_default

@@ -30,6 +30,15 @@ Kinds of dataset (:data:`KINDS`)
                keypoint position and score noise, occluders in front twice as often and full
                occlusion (a plant right in the line of sight hides a whole person). Never used
                for training or tuning.
+``pose``       people for the body-yaw network alone (:class:`perception.features.
+               OrientationRegressor`), which is limited by how many poses it sees: frames
+               drawn as the group set draws them (a formation seen from anywhere at 2-5 m, 1-3
+               outliers, the training subjects, occluders and noise), from a seed stream of
+               their own, all in the training split. Default 20,000 frames, 3.5 people
+               each; no classifier is fitted or scored on them. (With a 256-128 network,
+               40,000 gave a better yaw than 20,000, 3.48 against 3.58 deg median on the
+               held-out formation poses, but lower cross-validated formation and joint
+               scores on the training split, 0.9830 and 0.9523 against 0.9847 and 0.9542.)
 
 The viewing angle is set by inverting :func:`fjoin_env.formations.viewing_angle`: the camera
 stands at ``centre + distance * unit(join_yaw + radians(angle + 90))`` (or the mirrored half,
@@ -62,7 +71,7 @@ name                    shape/dtype  meaning
 ``n_outliers``          (F,) i1      outliers in the scene
 ``hard_outlier``        (F,) u1      1 if the frame has an outlier of the hard kind
 ``occluder``            (F,) u1      1 if an occluder was placed in front of the group
-``split``               (F,) u1      0 train, 1 test (shifted sets: all 1)
+``split``               (F,) u1      0 train, 1 test (shifted sets: all 1; pose set: all 0)
 ``image_size``          (2,) i4      width, height [px]
 ======================  ===========  ======================================================
 
@@ -94,19 +103,21 @@ from fjoin_env.scene import Obstacle, PlacementError, Scene
 
 SCHEMA = "fjoin-perception-dataset"
 SCHEMA_VERSION = 1
-KINDS: tuple[str, ...] = ("formation", "group", "formation_shifted", "group_shifted")
+KINDS: tuple[str, ...] = ("formation", "group", "formation_shifted", "group_shifted", "pose")
 _KIND_CODE = {kind: code for code, kind in enumerate(KINDS)}
 DEFAULT_FRAMES: dict[str, int] = {
     "formation": 14112,
     "group": 6000,
     "formation_shifted": 3360,
     "group_shifted": 1200,
+    "pose": 20000,
 }
 MIN_FRAMES: dict[str, int] = {
     "formation": 56,
     "group": 20,
     "formation_shifted": 28,
     "group_shifted": 10,
+    "pose": 20,
 }
 FORMATIONS = F.PAPER_FORMATIONS
 CELLS: tuple[tuple[str, int], ...] = tuple((k, b) for k in FORMATIONS for b in F.VIEW_BINS_DEG)
@@ -248,7 +259,7 @@ class _Builder:
             "hard_outlier": False,
             "occluder": False,
         }
-        if self.kind.startswith("group"):
+        if self.kind.startswith("group") or self.kind == "pose":
             n_out = int(rng.choice([1, 2, 3], p=[0.5, 0.35, 0.15]))
             for _ in range(n_out):
                 outlier_kind = str(
@@ -621,7 +632,7 @@ _FIELDS: dict[str, str] = {
     "n_outliers": "(F,) int8: outliers in the scene",
     "hard_outlier": "(F,) uint8: an outlier close to the group with a member's orientation",
     "occluder": "(F,) uint8: an occluder stands between the camera and the group",
-    "split": "(F,) uint8: 0 train, 1 test",
+    "split": "(F,) uint8: 0 train, 1 test (shifted sets: all 1; pose set: all 0)",
     "image_size": "(2,) int32: width, height [px]",
 }
 
@@ -633,6 +644,8 @@ def split_labels(kind: str, formation: np.ndarray, bins: np.ndarray, seed: int) 
     n = len(formation)
     if kind.endswith("_shifted"):
         return np.ones(n, dtype=np.uint8)
+    if kind == "pose":
+        return np.zeros(n, dtype=np.uint8)
     strata = formation.astype(np.int64) * 1000 + (
         bins.astype(np.int64) + 90 if kind == "formation" else 0
     )

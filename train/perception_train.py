@@ -3,10 +3,11 @@
 Steps, all seeded (same seed, same datasets, same models, same figures):
 
 1. datasets (:mod:`train.datasets`): formation/angle, group/outlier and their shifted twins,
-   cached under ``--data`` and regenerated on demand;
+   and the pose set, cached under ``--data`` and regenerated on demand;
 2. orientation and ground: :class:`perception.features.OrientationRegressor` (a person's
    view-relative body yaw from their keypoints) and :class:`perception.features.GroundRegressor`
-   (where they stand) fitted on the training splits' people and their simulated ground truth;
+   (where they stand) fitted on the training splits' people and the pose set's, and their
+   simulated ground truth;
    the geometric encodings and the CRF's geometric features use both;
 3. CRF (Table I): feature set (paper / geometric) and c1 chosen by 3-fold CV on the group
    set's training split, then fitted on all of it, each frame also mirrored;
@@ -226,10 +227,16 @@ def train_and_evaluate(
         data["formation"].pose_truth(data["formation"].indices("train")),
         data["group"].pose_truth(data["group"].indices("train"), members_only=False),
     ]
+    if "pose" in data:  # people drawn for the yaw network alone (train.datasets, ``pose``)
+        truths.append(data["pose"].pose_truth(data["pose"].indices(None), members_only=False))
     poses = np.concatenate([tr["keypoints"] for tr in truths])
     yaws = np.concatenate([view_relative_yaw(tr["body_yaw"], tr["ground_xy"]) for tr in truths])
     grounds = np.concatenate([tr["ground_xy"] for tr in truths])
     _log(f"orientation and ground regressors on {len(poses)} training poses")
+    # The pose set gives the network 2.7 times the people. Wider ones gain a little from them
+    # (the training split's cross-validation for 64-32 / 128-64 / 256-128: formation 0.9818 /
+    # 0.9824 / 0.9847, joint 0.9499 / 0.9518 / 0.9542) but cost the Perceiver 26 / 95 us more
+    # per frame of five people (each pose and its twin) within its 1 ms: the default stays.
     orientation_reg = OrientationRegressor(random_state=seed).fit(poses, yaws)
     orientation = FrozenEstimator(orientation_reg)
     # The learned ground positions replace the ground plane only where they are better: on a
