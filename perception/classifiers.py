@@ -52,7 +52,7 @@ from sklearn.svm import SVC
 from sklearn.utils.validation import check_is_fitted
 
 from fjoin_env.formations import viewing_bin
-from perception.features import GroupLike, PoseFeatures, as_groups, mirror_group
+from perception.features import GroupLike, PoseFeatures, as_groups, float32_precision, mirror_group
 
 DEFAULT_C_GRID: tuple[float, ...] = (1.0, 10.0, 100.0)
 DEFAULT_GAMMA_GRID: tuple[float, ...] = (0.3, 1.0, 3.0)  # x 1 / n_features
@@ -214,7 +214,7 @@ class SVMClassifier(ClassifierMixin, BaseEstimator):
             numeric = tuned.fit(Z, labels)
         if self.round_support_vectors:
             svc = numeric["svc"]
-            svc.support_vectors_ = svc.support_vectors_.astype(np.float32).astype(np.float64)
+            svc.support_vectors_ = float32_precision(svc.support_vectors_)
         self.pipeline_ = Pipeline(
             [("features", self.features_), ("scale", numeric["scale"]), ("svc", numeric["svc"])]
         )

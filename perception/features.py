@@ -1259,12 +1259,14 @@ def compact_mlp(mlp: Any) -> Any:
     for name in ("_best_coefs", "_best_intercepts"):
         if hasattr(mlp, name):
             delattr(mlp, name)
-    mlp.coefs_ = [_float32_precision(w) for w in mlp.coefs_]
-    mlp.intercepts_ = [_float32_precision(b) for b in mlp.intercepts_]
+    mlp.coefs_ = [float32_precision(w) for w in mlp.coefs_]
+    mlp.intercepts_ = [float32_precision(b) for b in mlp.intercepts_]
     return mlp
 
 
-def _float32_precision(a: np.ndarray) -> np.ndarray:
+def float32_precision(a: np.ndarray) -> np.ndarray:
+    """``a`` rounded to float32 values and kept a float64 array: what fitted weights and
+    support vectors are stored as, so that their model files compress to about half."""
     return np.asarray(a, dtype=np.float32).astype(np.float64)
 
 
